@@ -1,0 +1,52 @@
+"""Position and stiffness affordances and their coupling (SPEC "Affordances").
+
+All functions are pure and act on one primitive call; ``jax.vmap`` them over the batch.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def position_affordance(
+  point: jax.Array, keypoints: jax.Array, keypoint_mask: jax.Array, tau: jax.Array, scale: float
+) -> jax.Array:
+  """MAPLE's dense position affordance.
+
+  ``1`` if ``point`` lies inside the per-axis box ``|c_k - p| <= tau`` of any keypoint, else
+  ``1 - tanh(scale * min_k sum_axes max(|c_k - p| - tau, 0))`` (an L1 excess outside the box).
+
+  Args:
+    point: (3,) the primitive's reach point (push: its start point).
+    keypoints: (N, 3) candidate keypoints; rows with ``keypoint_mask`` False are ignored.
+    keypoint_mask: (N,) bool. No valid keypoint gives affordance 0 (MAPLE's empty list).
+    tau: scalar or (3,) box half-widths.
+    scale: tanh scale (lambda, 10 in the paper).
+  """
+  excess = jnp.sum(jnp.maximum(jnp.abs(keypoints - point) - tau, 0.0), axis=-1)
+  excess = jnp.where(keypoint_mask, excess, jnp.inf)
+  return 1.0 - jnp.tanh(scale * jnp.min(excess))
+
+
+def normalized_stiffness(stiffness: jax.Array, k_min: float, k_max: float) -> jax.Array:
+  """Mean over axes of ``(K - K_min) / (K_max - K_min)``, in [0, 1]."""
+  return jnp.mean((stiffness - k_min) / (k_max - k_min), axis=-1)
+
+
+def stiffness_affordance(
+  stiffness: jax.Array, k_min: float, k_max: float, scale: float = 1.0
+) -> jax.Array:
+  """``1 - tanh(lambda_K * k_hat)``: compliance scores high."""
+  return 1.0 - jnp.tanh(scale * normalized_stiffness(stiffness, k_min, k_max))
+
+
+def coupled_affordance(a_pos: jax.Array, a_stiff: jax.Array, weight: float = 0.5) -> jax.Array:
+  """``a_pos * (1 - w + w * a_K)``: position rules far from keypoints; near one, compliance
+  earns the remaining ``w``."""
+  return a_pos * (1.0 - weight + weight * a_stiff)
+
+
+def affordance_penalty(affordance: jax.Array, factor: float = 15.0) -> jax.Array:
+  """The reward term ``-factor * (1 - a)`` (MAPLE's ``aff_penalty_fac``)."""
+  return -factor * (1.0 - affordance)
