@@ -1,0 +1,32 @@
+"""Controller configuration: one typed dataclass, defaults in one place."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+  """Cartesian impedance controller and adaptive stiffness law.
+
+  Stiffness is mass-normalised (units 1/s^2, robosuite's ``kp``): the physical stiffness is
+  ``Lambda @ K``. Axes are (x, y, z, yaw); roll and pitch are held at ``k_roll_pitch``.
+  """
+
+  k_min: float = 10.0
+  k_max: float = 300.0
+  damping_ratio: float = 1.0  # D = 2 * zeta * sqrt(K); zeta = 1 is the paper's D = 2 sqrt(K)
+  k_roll_pitch: float = 150.0  # gripper held pointing down
+  nullspace_kp: float = 10.0  # robosuite's posture term: M (kp (q0 - q) - 2 sqrt(kp) qd)
+  # Adaptive law K <- clip(K + dt (beta |eps| - gamma E)): beta in 1/(s^3 m) (1/(s^3 rad) for
+  # yaw), gamma in 1/(s^3 J). beta = gamma = 0 gives a fixed-gain primitive.
+  beta: float = 1000.0
+  gamma: float = 50.0
+  adaptive: bool = True
+  # Setpoint interpolation: the setpoint moves toward the primitive's waypoint by at most this
+  # much per control step, so stiffness never meets a step in the error. MAPLE sends waypoints
+  # directly (interpolate=False).
+  interpolate: bool = True
+  max_pos_step: float = 0.08  # m per control step
+  max_yaw_step: float = 0.3  # rad per control step
+  fixed_stiffness: float = 150.0  # MAPLE mode: K fixed here
