@@ -1,0 +1,41 @@
+"""Behavior primitives (reach, grasp, push, atomic, gripper open/close)."""
+
+from impjax.primitives.library import (
+  ATOMIC,
+  CLOSE,
+  GRASP,
+  MAX_CALLS,
+  NUM_STIFFNESS,
+  OPEN,
+  POSITION_PARAM_DIM,
+  PRIMITIVE_NAMES,
+  PUSH,
+  REACH,
+  REACH_OSC,
+  PrimitiveCommand,
+  PrimitiveConfig,
+  PrimitiveState,
+  primitive_command,
+  reach_point,
+  start_primitive,
+)
+
+__all__ = [
+  "ATOMIC",
+  "CLOSE",
+  "GRASP",
+  "MAX_CALLS",
+  "NUM_STIFFNESS",
+  "OPEN",
+  "POSITION_PARAM_DIM",
+  "PRIMITIVE_NAMES",
+  "PUSH",
+  "REACH",
+  "REACH_OSC",
+  "PrimitiveCommand",
+  "PrimitiveConfig",
+  "PrimitiveState",
+  "primitive_command",
+  "reach_point",
+  "start_primitive",
+]
