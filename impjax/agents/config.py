@@ -1,0 +1,120 @@
+"""Hybrid SAC hyperparameters: one typed dataclass, two presets, defaults in one place.
+
+Epoch sizes count low-level control steps (env steps), as MAPLE does: per epoch the whole env
+batch advances `rollout_steps_per_env` control steps (or `env_steps_per_epoch / num_envs`),
+and `updates_per_epoch` SGD steps run, interleaved in `num_chunks` chunks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+  """Hybrid SAC settings (MAPLE's names where it has one)."""
+
+  # Networks.
+  policy_hidden_layer_sizes: tuple[int, ...] = (256, 256)
+  q_hidden_layer_sizes: tuple[int, ...] = (256, 256)
+  # Optimisers (Adam everywhere; MAPLE's alpha lr is the policy lr).
+  policy_learning_rate: float = 3e-4
+  q_learning_rate: float = 3e-4
+  alpha_learning_rate: float = 3e-4
+  max_grad_norm: float | None = None  # None: no clipping (MAPLE)
+  init_log_alpha: float = 0.0
+  # SAC.
+  batch_size: int = 512  # global, split over devices
+  tau: float = 5e-3
+  discount: float = 0.99
+  reward_scale: float = 1.0  # the trainer's; the env applies the task reward scale (5)
+  terminals_all_false: bool = True  # MAPLE: bootstrap through episode ends
+  # Replay (global capacity, split over devices).
+  replay_capacity: int = 1_000_000
+  # Epoch structure.
+  env_steps_per_epoch: int = 3000  # low-level steps for the whole batch; see rollout_steps
+  rollout_steps_per_env: int | None = None  # overrides env_steps_per_epoch when set
+  updates_per_epoch: int = 1000
+  num_chunks: int = 1  # rollout/update alternations per epoch
+  prefill_env_steps: int = 30_000  # low-level steps with the initial policy before training
+  # Entropy targets (MAPLE: 0.5 log K and -P; 0.97 log K and 0 during the schedule).
+  target_entropy_factor_s: float = 0.5
+  init_target_entropy_factor_s: float = 0.97
+  target_entropy_p: float | None = None  # None: -max_param_dim
+  init_target_entropy_p: float = 0.0
+  entropy_schedule_epochs: int = 200
+
+  def rollout_steps(self, num_envs: int) -> int:
+    """Control steps every env takes per epoch (a multiple of `num_chunks`)."""
+    if self.rollout_steps_per_env is not None:
+      steps = self.rollout_steps_per_env
+    else:
+      steps = math.ceil(self.env_steps_per_epoch / num_envs)
+    return self.num_chunks * max(1, math.ceil(steps / self.num_chunks))
+
+  def prefill_steps(self, num_envs: int) -> int:
+    """Control steps every env takes before training."""
+    return math.ceil(self.prefill_env_steps / num_envs)
+
+  def updates_per_chunk(self) -> int:
+    return math.ceil(self.updates_per_epoch / self.num_chunks)
+
+  def replace(self, **overrides) -> SACConfig:
+    return dataclasses.replace(self, **overrides)
+
+
+def paper() -> SACConfig:
+  """MAPLE / IMP-HRL paper settings (one env per learner, 512x512, Adam 3e-5)."""
+  return SACConfig(
+    policy_hidden_layer_sizes=(512, 512),
+    q_hidden_layer_sizes=(512, 512),
+    policy_learning_rate=3e-5,
+    q_learning_rate=3e-5,
+    alpha_learning_rate=3e-5,
+    batch_size=1024,
+    tau=1e-3,
+    discount=0.99,
+    replay_capacity=1_000_000,
+    env_steps_per_epoch=3000,
+    rollout_steps_per_env=None,
+    updates_per_epoch=1000,
+    num_chunks=1,
+    prefill_env_steps=30_000,
+    entropy_schedule_epochs=200,
+  )
+
+
+def fast() -> SACConfig:
+  """Many parallel envs, short epochs, larger learning rates: learns in minutes on a GPU.
+
+  With N envs an epoch is `16 N` control steps (roughly 16 N / call-length transitions) and
+  64 updates of 512, so the update-to-data ratio stays near MAPLE's for N ~ 1-4k.
+  """
+  return SACConfig(
+    policy_hidden_layer_sizes=(256, 256),
+    q_hidden_layer_sizes=(256, 256),
+    policy_learning_rate=3e-4,
+    q_learning_rate=3e-4,
+    alpha_learning_rate=3e-4,
+    batch_size=512,
+    tau=5e-3,
+    discount=0.99,
+    replay_capacity=1_000_000,
+    rollout_steps_per_env=16,
+    updates_per_epoch=64,
+    num_chunks=4,
+    prefill_env_steps=30_000,
+    entropy_schedule_epochs=20,
+  )
+
+
+PRESETS = {"paper": paper, "fast": fast}
+DEFAULT_PRESET = "fast"
+
+
+def get_config(name: str = DEFAULT_PRESET, **overrides) -> SACConfig:
+  """A preset by name, with field overrides; unknown names raise ValueError."""
+  if name not in PRESETS:
+    raise ValueError(f"unknown SAC preset {name!r}; valid: {sorted(PRESETS)}")
+  return PRESETS[name]().replace(**overrides)

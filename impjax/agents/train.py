@@ -1,0 +1,500 @@
+"""Hybrid SAC training (MAPLE's algorithm), Brax `training/` style.
+
+One epoch is one XLA call: `pmap` over the local devices of a `lax.scan` over `num_chunks`
+chunks, each a scan of control steps for the whole env batch (masked replay insertion) then a
+scan of SGD steps. The `TrainingState` is donated. Envs and replay are sharded over devices;
+learner state is replicated and kept in sync by `pmean`ing gradients over axis `'i'`.
+
+Multi-host: call `jax.distributed.initialize()` first. `num_envs`, `batch_size` and
+`replay_capacity` are global and split evenly over all devices of all processes; each process
+drives its local devices and `pmean` runs across processes. Every process must call `train`
+with the same arguments and seed (the learner is initialised identically everywhere; env
+randomness is folded with the global device index).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from impjax.agents import acting, replay
+from impjax.agents import losses as losses_lib
+from impjax.agents import networks as networks_lib
+from impjax.agents.config import SACConfig
+from impjax.agents.types import PrimitiveEnv, Transition
+
+Params = Any
+Metrics = dict[str, Any]
+AXIS = "i"
+
+
+class NonFiniteLossError(FloatingPointError):
+  """A loss became NaN/inf; `params` holds the last good `AgentParams` (before the epoch)."""
+
+  def __init__(self, message: str, *, epoch: int, env_steps: int, params: Any, metrics: Metrics):
+    super().__init__(message)
+    self.epoch = epoch
+    self.env_steps = env_steps
+    self.params = params
+    self.metrics = metrics
+
+
+@flax.struct.dataclass
+class AgentParams:
+  """Everything needed to act or to warm-start learning (no optimiser state)."""
+
+  policy: Params
+  q: Params
+  target_q: Params
+  log_alpha: dict[str, jax.Array]
+
+
+@flax.struct.dataclass
+class LearnerState:
+  policy_params: Params
+  q_params: Params
+  target_q_params: Params
+  log_alpha: dict[str, jax.Array]
+  policy_optimizer_state: optax.OptState
+  q_optimizer_state: optax.OptState
+  alpha_optimizer_state: optax.OptState
+  gradient_steps: jax.Array
+
+  def agent_params(self) -> AgentParams:
+    return AgentParams(self.policy_params, self.q_params, self.target_q_params, self.log_alpha)
+
+
+@flax.struct.dataclass
+class TrainingState:
+  """Per-device state; `learner`, `key`, `epoch` are replicated, the rest sharded."""
+
+  learner: LearnerState
+  replay: replay.ReplayState
+  rollout: acting.RolloutState
+  key: jax.Array
+  epoch: jax.Array
+
+
+@flax.struct.dataclass
+class Optimizers:
+  policy: optax.GradientTransformation = flax.struct.field(pytree_node=False)
+  q: optax.GradientTransformation = flax.struct.field(pytree_node=False)
+  alpha: optax.GradientTransformation = flax.struct.field(pytree_node=False)
+
+
+def make_networks(env: PrimitiveEnv, config: SACConfig) -> networks_lib.HybridSACNetworks:
+  """MAPLE's networks sized for `env`."""
+  return networks_lib.make_hybrid_sac_networks(
+    observation_size=env.observation_size,
+    num_primitives=env.num_primitives,
+    param_size=env.max_param_dim,
+    policy_hidden_layer_sizes=config.policy_hidden_layer_sizes,
+    q_hidden_layer_sizes=config.q_hidden_layer_sizes,
+  )
+
+
+def make_optimizers(config: SACConfig) -> Optimizers:
+  def adam(lr: float) -> optax.GradientTransformation:
+    if config.max_grad_norm is None:
+      return optax.adam(lr)
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr))
+
+  return Optimizers(
+    policy=adam(config.policy_learning_rate),
+    q=adam(config.q_learning_rate),
+    alpha=adam(config.alpha_learning_rate),
+  )
+
+
+def init_learner(
+  networks: networks_lib.HybridSACNetworks,
+  config: SACConfig,
+  key: jax.Array,
+  params: AgentParams | None = None,
+) -> LearnerState:
+  """Fresh learner (or one warm-started from `params`, with fresh optimiser states)."""
+  optimizers = make_optimizers(config)
+  if params is None:
+    key_policy, key_q = jax.random.split(key)
+    q_params = networks.q_network.init(key_q)
+    init_la = jnp.asarray(config.init_log_alpha, jnp.float32)
+    params = AgentParams(
+      policy=networks.policy_network.init(key_policy),
+      q=q_params,
+      target_q=q_params,
+      log_alpha={"s": init_la, "p": init_la},
+    )
+  return LearnerState(
+    policy_params=params.policy,
+    q_params=params.q,
+    target_q_params=params.target_q,
+    log_alpha=params.log_alpha,
+    policy_optimizer_state=optimizers.policy.init(params.policy),
+    q_optimizer_state=optimizers.q.init(params.q),
+    alpha_optimizer_state=optimizers.alpha.init(params.log_alpha),
+    gradient_steps=jnp.zeros((), jnp.int32),
+  )
+
+
+def make_sgd_step(
+  networks: networks_lib.HybridSACNetworks,
+  config: SACConfig,
+  axis_name: str | None = AXIS,
+) -> Callable[[LearnerState, Transition, jax.Array, jax.Array], tuple[LearnerState, Metrics]]:
+  """`sgd_step(learner, transitions, key, epoch) -> (learner, metrics)`.
+
+  `transitions` is this device's share of the global batch and `key` is the same on every
+  device: row i of device d uses `fold_in(key, d * local_batch + i)`, so a split batch sees
+  the noise of the whole batch. Gradients and metrics are `pmean`ed over `axis_name`.
+  """
+  optimizers = make_optimizers(config)
+  actor_loss, critic_loss, alpha_loss = losses_lib.make_losses(
+    networks, discount=config.discount, reward_scale=config.reward_scale
+  )
+
+  def pmean(x):
+    return x if axis_name is None else jax.lax.pmean(x, axis_name)
+
+  def apply(optimizer, grads, opt_state, params):
+    updates, opt_state = optimizer.update(pmean(grads), opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+  def sgd_step(
+    learner: LearnerState, transitions: Transition, key: jax.Array, epoch: jax.Array
+  ) -> tuple[LearnerState, Metrics]:
+    batch = transitions.reward.shape[0]
+    offset = 0 if axis_name is None else jax.lax.axis_index(axis_name) * batch
+    row_keys = jax.vmap(functools.partial(jax.random.fold_in, key))(offset + jnp.arange(batch))
+    actor_keys = jax.vmap(lambda k: jax.random.fold_in(k, 0))(row_keys)
+    critic_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(row_keys)
+
+    # Every loss sees the pre-step parameters, as MAPLE computes all losses before stepping.
+    (a_loss, a_aux), policy_grads = jax.value_and_grad(actor_loss, has_aux=True)(
+      learner.policy_params,
+      learner.q_params,
+      learner.log_alpha,
+      transitions.obs,
+      actor_keys,
+    )
+    (c_loss, c_aux), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(
+      learner.q_params,
+      learner.policy_params,
+      learner.target_q_params,
+      learner.log_alpha,
+      transitions,
+      critic_keys,
+    )
+    target_s, target_p = losses_lib.entropy_targets(
+      epoch,
+      num_primitives=networks.num_primitives,
+      param_size=networks.param_size,
+      schedule_epochs=config.entropy_schedule_epochs,
+      factor_s=config.target_entropy_factor_s,
+      init_factor_s=config.init_target_entropy_factor_s,
+      target_p=config.target_entropy_p,
+      init_target_p=config.init_target_entropy_p,
+    )
+    al_loss, alpha_grads = jax.value_and_grad(alpha_loss)(
+      learner.log_alpha,
+      a_aux["expected_log_pi_s"],
+      a_aux["expected_log_pi_p"],
+      target_s,
+      target_p,
+    )
+
+    policy_params, policy_opt = apply(
+      optimizers.policy, policy_grads, learner.policy_optimizer_state, learner.policy_params
+    )
+    q_params, q_opt = apply(optimizers.q, q_grads, learner.q_optimizer_state, learner.q_params)
+    log_alpha, alpha_opt = apply(
+      optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
+    )
+    tau = config.tau
+    target_q_params = jax.tree.map(
+      lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
+    )
+    new_learner = LearnerState(
+      policy_params=policy_params,
+      q_params=q_params,
+      target_q_params=target_q_params,
+      log_alpha=log_alpha,
+      policy_optimizer_state=policy_opt,
+      q_optimizer_state=q_opt,
+      alpha_optimizer_state=alpha_opt,
+      gradient_steps=learner.gradient_steps + 1,
+    )
+    metrics = {
+      "actor_loss": a_loss,
+      "critic_loss": c_loss,
+      "alpha_loss": al_loss,
+      "entropy_s": -a_aux["expected_log_pi_s"],
+      "log_pi_p": a_aux["expected_log_pi_p"],
+      "expected_q": a_aux["expected_q"],
+      "q_mean": c_aux["q_mean"],
+      "q_target_mean": c_aux["q_target_mean"],
+      "alpha_s": jnp.exp(learner.log_alpha["s"]),
+      "alpha_p": jnp.exp(learner.log_alpha["p"]),
+      "target_entropy_s": target_s,
+      "target_entropy_p": target_p,
+    }
+    metrics = pmean(metrics)
+    finite = jnp.isfinite(a_loss) & jnp.isfinite(c_loss) & jnp.isfinite(al_loss)
+    metrics["nonfinite"] = 1.0 - pmean(finite.astype(jnp.float32))
+    return new_learner, metrics
+
+  return sgd_step
+
+
+def _unreplicate(tree: Any) -> Any:
+  return jax.tree.map(lambda x: x[0], tree)
+
+
+def train(
+  env: PrimitiveEnv,
+  config: SACConfig | None = None,
+  *,
+  num_envs: int,
+  seed: int = 0,
+  num_epochs: int | None = None,
+  num_env_steps: int | None = None,
+  progress_fn: Callable[[int, Metrics], None] | None = None,
+  eval_fn: Callable[[AgentParams, int], Mapping[str, float]] | None = None,
+  eval_every: int = 10,
+  checkpoint_fn: Callable[[int, int, AgentParams], None] | None = None,
+  checkpoint_every: int = 10,
+  restore_params: AgentParams | None = None,
+  max_devices_per_host: int | None = None,
+  stop_on_nonfinite: bool = True,
+) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
+  """Trains hybrid SAC on `env`; returns `(make_policy, params, metrics)` (Brax style).
+
+  Give `num_epochs`, or `num_env_steps` (low-level control steps over all envs, prefill
+  included). `progress_fn(env_steps, metrics)` runs after every epoch; `eval_fn(params, epoch)`
+  every `eval_every` epochs and after the last (its dict is merged into the metrics);
+  `checkpoint_fn(epoch, env_steps, params)` every `checkpoint_every` epochs and at the end.
+  A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
+  `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
+
+  `make_policy(params, deterministic=False)` gives `policy(obs, key) -> (action, extras)`.
+  """
+  config = config or SACConfig()
+  if (num_epochs is None) == (num_env_steps is None):
+    raise ValueError("give exactly one of num_epochs and num_env_steps")
+  if env.action_size != env.num_primitives + env.max_param_dim:
+    raise ValueError(
+      f"env.action_size {env.action_size} != num_primitives {env.num_primitives} + "
+      f"max_param_dim {env.max_param_dim}"
+    )
+  local_devices = jax.local_devices()[:max_devices_per_host]
+  local_count = len(local_devices)
+  device_count = local_count * jax.process_count()
+  for name, value in (
+    ("num_envs", num_envs),
+    ("batch_size", config.batch_size),
+    ("replay_capacity", config.replay_capacity),
+  ):
+    if value % device_count:
+      raise ValueError(f"{name}={value} is not divisible by the device count {device_count}")
+  local_envs = num_envs // device_count
+  local_batch = config.batch_size // device_count
+  local_capacity = config.replay_capacity // device_count
+  if local_capacity < local_envs:
+    raise ValueError(
+      f"replay capacity per device ({local_capacity}) is below the envs per device ({local_envs})"
+    )
+
+  rollout_steps = config.rollout_steps(num_envs)
+  steps_per_chunk = rollout_steps // config.num_chunks
+  updates_per_chunk = config.updates_per_chunk()
+  prefill_steps = config.prefill_steps(num_envs)
+  env_steps_per_epoch = rollout_steps * num_envs
+  prefill_env_steps = prefill_steps * num_envs
+  if num_epochs is None:
+    num_epochs = max(0, math.ceil((num_env_steps - prefill_env_steps) / env_steps_per_epoch))
+
+  networks = make_networks(env, config)
+  policy = networks_lib.make_inference_fn(networks)
+  sgd_step = make_sgd_step(networks, config, AXIS)
+  example = Transition(
+    obs=jnp.zeros((env.observation_size,)),
+    action=jnp.zeros((env.action_size,)),
+    reward=jnp.zeros(()),
+    next_obs=jnp.zeros((env.observation_size,)),
+    discount=jnp.zeros(()),
+  )
+  flatten, unflatten, row_size = replay.make_flattener(example)
+
+  def device_key(key: jax.Array) -> jax.Array:
+    # Replicated key -> a key unique to this device (of all processes).
+    return jax.random.fold_in(key, jax.lax.axis_index(AXIS))
+
+  def init_local(key: jax.Array) -> TrainingState:
+    key_learner, key_env, key_next = jax.random.split(key, 3)
+    env_keys = jax.random.split(device_key(key_env), local_envs)
+    return TrainingState(
+      learner=init_learner(networks, config, key_learner, restore_params),
+      replay=replay.init(local_capacity, row_size),
+      rollout=acting.init_rollout(env, env_keys),
+      key=key_next,
+      epoch=jnp.zeros((), jnp.int32),
+    )
+
+  def rollout_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
+    key, key_step = jax.random.split(ts.key)
+    rollout, transitions, mask, stats = acting.control_step(
+      env,
+      policy,
+      ts.learner.policy_params,
+      ts.rollout,
+      device_key(key_step),
+      terminals_all_false=config.terminals_all_false,
+    )
+    buffer = replay.insert(ts.replay, flatten(transitions), mask)
+    return ts.replace(rollout=rollout, replay=buffer, key=key), stats
+
+  def update_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
+    key, key_sample, key_sgd = jax.random.split(ts.key, 3)
+    rows = replay.sample(ts.replay, device_key(key_sample), local_batch)
+    learner, metrics = sgd_step(ts.learner, unflatten(rows), key_sgd, ts.epoch)
+    return ts.replace(learner=learner, key=key), metrics
+
+  def sum_stats(stats: Metrics) -> Metrics:
+    return jax.lax.psum(jax.tree.map(jnp.sum, stats), AXIS)
+
+  def prefill(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    ts, stats = jax.lax.scan(rollout_body, ts, None, length=prefill_steps)
+    return ts, sum_stats(stats)
+
+  def training_epoch(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    def chunk(ts, _):
+      ts, stats = jax.lax.scan(rollout_body, ts, None, length=steps_per_chunk)
+      ts, metrics = jax.lax.scan(update_body, ts, None, length=updates_per_chunk)
+      return ts, (stats, metrics)
+
+    ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
+    nonfinite = jnp.max(metrics.pop("nonfinite"))
+    metrics = jax.tree.map(jnp.mean, metrics)
+    metrics["nonfinite"] = nonfinite
+    metrics["replay_size"] = jax.lax.psum(ts.replay.size, AXIS).astype(jnp.float32)
+    return ts.replace(epoch=ts.epoch + 1), {**sum_stats(stats), **metrics}
+
+  pmap = functools.partial(jax.pmap, axis_name=AXIS, devices=local_devices)
+  init_fn = pmap(init_local)
+  prefill_fn = pmap(prefill, donate_argnums=(0,))
+  epoch_fn = pmap(training_epoch, donate_argnums=(0,))
+
+  key = jax.random.PRNGKey(seed)
+  ts = init_fn(jnp.stack([key] * local_count))
+
+  env_steps = 0
+  start = time.time()
+  metrics: Metrics = {}
+  if prefill_steps > 0:
+    ts, pstats = prefill_fn(ts)
+    env_steps += prefill_env_steps
+    pstats = jax.device_get(_unreplicate(pstats))
+    metrics["prefill/transitions"] = float(pstats["transitions"])
+  last_good = _unreplicate(ts.learner).agent_params()
+
+  for epoch in range(num_epochs):
+    t0 = time.time()
+    ts, m = epoch_fn(ts)
+    m = jax.device_get(_unreplicate(m))
+    epoch_time = time.time() - t0
+    env_steps += env_steps_per_epoch
+    episodes = float(m.pop("episodes"))
+    sums = {k: float(m.pop(k)) for k in list(m) if k.endswith("_sum")}
+    metrics = {f"training/{k}": float(v) for k, v in m.items()}
+    metrics["training/episodes"] = episodes
+    for k, v in sums.items():
+      metrics[f"training/{k[: -len('_sum')]}"] = v / episodes if episodes else float("nan")
+    metrics.update(
+      {
+        "training/epoch": epoch + 1,
+        "training/env_steps": env_steps,
+        "training/sps": env_steps_per_epoch / epoch_time,
+        "training/epoch_time": epoch_time,
+        "training/walltime": time.time() - start,
+      }
+    )
+    if metrics["training/nonfinite"] > 0 and stop_on_nonfinite:
+      if progress_fn is not None:
+        progress_fn(env_steps, metrics)
+      raise NonFiniteLossError(
+        f"non-finite loss in epoch {epoch + 1} (env step {env_steps}); "
+        "`params` holds the last good parameters",
+        epoch=epoch,
+        env_steps=env_steps,
+        params=last_good,
+        metrics=metrics,
+      )
+    last_good = _unreplicate(ts.learner).agent_params()
+    last = epoch == num_epochs - 1
+    if eval_fn is not None and ((epoch + 1) % eval_every == 0 or last):
+      metrics.update(eval_fn(last_good, epoch + 1))
+    if progress_fn is not None:
+      progress_fn(env_steps, metrics)
+    if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
+      checkpoint_fn(epoch + 1, env_steps, last_good)
+
+  params = jax.device_get(last_good)
+  return make_policy_factory(networks), params, metrics
+
+
+def make_policy_factory(
+  networks: networks_lib.HybridSACNetworks,
+) -> Callable[..., Callable[[jax.Array, jax.Array], tuple[jax.Array, dict]]]:
+  """Brax-style `make_policy(params, deterministic=False) -> policy(obs, key)`.
+
+  `params` is an `AgentParams` (or bare policy params). `extras['primitive']` is the chosen
+  primitive index.
+  """
+  inference = networks_lib.make_inference_fn(networks)
+  k = networks.num_primitives
+
+  def make_policy(params: Any, deterministic: bool = False):
+    policy_params = params.policy if isinstance(params, AgentParams) else params
+
+    def policy(obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict]:
+      action = inference(policy_params, obs, key, deterministic)
+      return action, {"primitive": jnp.argmax(action[..., :k], axis=-1)}
+
+    return policy
+
+  return make_policy
+
+
+def make_eval_fn(
+  env: PrimitiveEnv,
+  config: SACConfig,
+  *,
+  num_envs: int,
+  num_control_steps: int,
+  seed: int = 0,
+  deterministic: bool = True,
+) -> Callable[[AgentParams, int], dict[str, float]]:
+  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries."""
+  evaluator = acting.make_evaluator(
+    env,
+    make_networks(env, config),
+    num_envs=num_envs,
+    num_control_steps=num_control_steps,
+    deterministic=deterministic,
+  )
+
+  def eval_fn(params: AgentParams, epoch: int) -> dict[str, float]:
+    t0 = time.time()
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+    out = acting.summarize_eval(evaluator(params.policy, key))
+    out["eval/epoch_eval_time"] = time.time() - t0
+    return out
+
+  return eval_fn
