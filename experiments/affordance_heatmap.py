@@ -1,0 +1,109 @@
+"""The paper's affordance-coupling heatmap (fig. "Heatmap visualization of affordance coupling").
+
+Coupled affordance ``a = a_pos (1 - w + w a_K)`` (SPEC "Affordances") over the distance from
+the reach point to a keypoint (0-0.3 m, along ``direction``) and the normalised stiffness
+``k_hat`` in [0, 1] (every axis at ``K = K_min + k_hat (K_max - K_min)``), computed with
+:mod:`impjax.affordance` under ``jax.vmap``. Far from the keypoint the position term rules
+whatever the stiffness; inside the box (distance <= tau) compliance earns the last ``w``.
+
+``python -m experiments.affordance_heatmap --out FILE.png``
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from impjax import affordance
+
+
+def coupling_grid(
+  max_distance: float = 0.3,
+  num: int = 121,
+  tau: float = 0.06,
+  pos_scale: float = 10.0,
+  stiff_scale: float = 1.0,
+  weight: float = 0.5,
+  k_min: float = 10.0,
+  k_max: float = 300.0,
+  direction: tuple[float, float, float] = (1.0, 0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """``(distance (num,), k_hat (num,), affordance (num_k_hat, num_distance))``.
+
+  ``tau`` is MAPLE's base box half-width (``aff_threshold = 0.06``) and ``pos_scale`` its tanh
+  scale (10); ``stiff_scale``, ``weight`` are the SPEC's ``lambda_K = 1``, ``w = 0.5``. The
+  distance runs along ``direction`` (unit vector): the L1 box excess differs by direction.
+  """
+  dist = jnp.linspace(0.0, max_distance, num)
+  k_hat = jnp.linspace(0.0, 1.0, num)
+  u = jnp.asarray(direction, dtype=jnp.float32)
+  u = u / jnp.linalg.norm(u)
+  keypoints = jnp.zeros((1, 3))
+  mask = jnp.ones((1,), dtype=bool)
+
+  def one(d, kh):
+    a_pos = affordance.position_affordance(d * u, keypoints, mask, tau, pos_scale)
+    stiffness = jnp.full((3,), k_min + kh * (k_max - k_min))
+    a_k = affordance.stiffness_affordance(stiffness, k_min, k_max, stiff_scale)
+    return affordance.coupled_affordance(a_pos, a_k, weight)
+
+  grid = jax.vmap(lambda kh: jax.vmap(lambda d: one(d, kh))(dist))(k_hat)
+  return np.asarray(dist), np.asarray(k_hat), np.asarray(grid)
+
+
+def plot_coupling_heatmap(out_path: str | pathlib.Path, **grid_kwargs) -> pathlib.Path:
+  """Writes the heatmap PNG (with colorbar) to ``out_path``; kwargs go to :func:`coupling_grid`."""
+  import matplotlib
+
+  matplotlib.use("Agg")  # files only; never needs a display
+  import matplotlib.pyplot as plt
+
+  dist, k_hat, grid = coupling_grid(**grid_kwargs)
+  out_path = pathlib.Path(out_path)
+  out_path.parent.mkdir(parents=True, exist_ok=True)
+  fig, ax = plt.subplots(figsize=(6, 4.5))
+  im = ax.imshow(
+    grid,
+    origin="lower",
+    aspect="auto",
+    extent=(dist[0], dist[-1], k_hat[0], k_hat[-1]),
+    cmap="viridis",
+    vmin=0.0,
+    vmax=1.0,
+  )
+  tau = grid_kwargs.get("tau", 0.06)
+  ax.axvline(tau, color="w", lw=1, ls="--", label=rf"box half-width $\tau$ = {tau:g} m")
+  ax.legend(loc="upper right", fontsize=8)
+  ax.set_xlabel("distance to keypoint (m)")
+  ax.set_ylabel(r"normalised stiffness $\hat k$")
+  ax.set_title("coupled affordance $a_{pos}(1 - w + w\\,a_K)$")
+  fig.colorbar(im, ax=ax, label="affordance")
+  fig.tight_layout()
+  fig.savefig(out_path, dpi=120)
+  plt.close(fig)
+  return out_path
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(
+    prog="python -m experiments.affordance_heatmap", description=__doc__.splitlines()[0]
+  )
+  parser.add_argument("--out", required=True, type=pathlib.Path, help="PNG path")
+  parser.add_argument("--tau", type=float, default=0.06, help="box half-width (m)")
+  parser.add_argument("--weight", type=float, default=0.5, help="coupling weight w")
+  parser.add_argument("--max-distance", type=float, default=0.3, help="m")
+  args = parser.parse_args(argv)
+  path = plot_coupling_heatmap(
+    args.out, tau=args.tau, weight=args.weight, max_distance=args.max_distance
+  )
+  print(f"wrote {path}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
