@@ -210,19 +210,37 @@ def canonical_action(action: jax.Array, num_primitives: int) -> jax.Array:
   return assemble_action(primitive, action[..., num_primitives:], num_primitives)
 
 
-def sample_policy(
-  logits: jax.Array, mean: jax.Array, log_std: jax.Array, key: jax.Array
+def policy_noise(
+  key: jax.Array, num_primitives: int, param_size: int
+) -> tuple[jax.Array, jax.Array]:
+  """(Gumbel `[K]`, standard normal `[P]`) noise for one `sample_from_noise` draw."""
+  key_k, key_theta = jax.random.split(key)
+  return (
+    jax.random.gumbel(key_k, (num_primitives,)),
+    jax.random.normal(key_theta, (param_size,)),
+  )
+
+
+def sample_from_noise(
+  logits: jax.Array, mean: jax.Array, log_std: jax.Array, gumbel: jax.Array, eps: jax.Array
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-  """Samples k ~ Cat(logits), theta ~ tanhN(head k); one unbatched row.
+  """k = argmax(logits + gumbel) ~ Cat(logits); theta = tanh(mean_k + std_k eps); one row.
 
   Returns (primitive, theta [P], log pi_s(k), log pi_p(theta | k)).
   """
-  key_k, key_theta = jax.random.split(key)
-  primitive = jax.random.categorical(key_k, logits)
+  primitive = jnp.argmax(logits + gumbel)
   log_pi_s = jax.nn.log_softmax(logits)[primitive]
   m, ls = mean[primitive], log_std[primitive]
-  u = m + jnp.exp(ls) * jax.random.normal(key_theta, m.shape)
+  u = m + jnp.exp(ls) * eps
   return primitive, jnp.tanh(u), log_pi_s, tanh_gaussian_log_prob(u, m, ls)
+
+
+def sample_policy(
+  logits: jax.Array, mean: jax.Array, log_std: jax.Array, key: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+  """Samples k ~ Cat(logits), theta ~ tanhN(head k) for one unbatched row (see above)."""
+  gumbel, eps = policy_noise(key, logits.shape[-1], mean.shape[-1])
+  return sample_from_noise(logits, mean, log_std, gumbel, eps)
 
 
 def make_inference_fn(
