@@ -1,0 +1,109 @@
+"""Affordances at hand-computed points, under vmap, and the coupling heatmap."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments import affordance_heatmap
+from impjax import affordance
+
+K_MIN, K_MAX = 10.0, 300.0
+ORIGIN = jnp.zeros((1, 3))
+ONE = jnp.ones((1,), dtype=bool)
+
+
+def _pos(point, keypoints=ORIGIN, mask=ONE, tau=0.03, scale=10.0):
+  return float(affordance.position_affordance(jnp.asarray(point), keypoints, mask, tau, scale))
+
+
+def test_inside_box_is_one():
+  assert _pos([0.01, -0.02, 0.03]) == 1.0  # on the box face counts as inside
+  assert _pos([0.05, 0.0, 0.0], tau=jnp.array([0.06, 0.01, 0.01])) == 1.0
+
+
+def test_l1_excess_outside_box():
+  # |d| - tau per axis: 0.07, 0.02, 0 -> L1 excess 0.09.
+  assert _pos([0.1, -0.05, 0.0]) == pytest.approx(1.0 - math.tanh(10 * 0.09), abs=1e-6)
+  # Per-axis tau: excess (0.1-0.12)+ + (0.05-0.01) + (0.04-0.04) = 0.04.
+  tau = jnp.array([0.12, 0.01, 0.04])
+  assert _pos([0.1, 0.05, 0.04], tau=tau) == pytest.approx(1 - math.tanh(0.4), abs=1e-6)
+  # The scale enters as tanh(scale * excess).
+  assert _pos([0.13, 0.0, 0.0], scale=2.0) == pytest.approx(1 - math.tanh(0.2), abs=1e-6)
+
+
+def test_nearest_keypoint_counts_and_masked_are_ignored():
+  keypoints = jnp.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.2, 0.0, 0.0]])
+  point = [0.2, 0.0, 0.0]
+  assert _pos(point, keypoints, jnp.array([True, True, True])) == 1.0
+  # Masking the coincident keypoint leaves the origin, excess 0.2 - 0.03 = 0.17.
+  masked = _pos(point, keypoints, jnp.array([True, False, False]))
+  assert masked == pytest.approx(1 - math.tanh(1.7), abs=1e-6)
+
+
+def test_no_valid_keypoint_is_zero():
+  assert _pos([0.0, 0.0, 0.0], mask=jnp.zeros((1,), dtype=bool)) == 0.0
+
+
+def test_stiffness_affordance():
+  sa = lambda k, scale=1.0: float(
+    affordance.stiffness_affordance(jnp.asarray(k, jnp.float32), K_MIN, K_MAX, scale)
+  )
+  assert sa([K_MIN] * 3) == pytest.approx(1.0)
+  assert sa([K_MAX] * 3) == pytest.approx(1 - math.tanh(1.0), abs=1e-6)
+  # Axes averaged: k_hat = (0 + 1 + 0.5) / 3 = 0.5.
+  assert sa([10.0, 300.0, 155.0]) == pytest.approx(1 - math.tanh(0.5), abs=1e-6)
+  assert sa([155.0] * 4, scale=2.0) == pytest.approx(1 - math.tanh(1.0), abs=1e-6)
+
+
+def test_coupling_formula():
+  c = lambda p, k, w=0.5: float(affordance.coupled_affordance(jnp.float32(p), jnp.float32(k), w))
+  assert c(1.0, 1.0) == pytest.approx(1.0)
+  assert c(1.0, 0.0) == pytest.approx(0.5)  # near a keypoint but stiff: loses w
+  assert c(0.5, 0.0) == pytest.approx(0.25)
+  assert c(0.0, 1.0) == 0.0  # far away: compliance earns nothing
+  assert c(0.8, 0.3, w=0.2) == pytest.approx(0.8 * (0.8 + 0.2 * 0.3))
+
+
+def test_penalty():
+  assert float(affordance.affordance_penalty(jnp.float32(0.25))) == pytest.approx(-11.25)
+
+
+def test_batched_under_vmap():
+  points = jnp.array([[0.01, 0.0, 0.0], [0.1, -0.05, 0.0], [0.0, 0.0, 0.0]])
+  keypoints = jnp.broadcast_to(ORIGIN, (3, 1, 3))
+  masks = jnp.array([[True], [True], [False]])
+  stiff = jnp.array([[K_MIN] * 3, [K_MAX] * 3, [155.0] * 3])
+
+  def one(p, kp, m, k):
+    a_pos = affordance.position_affordance(p, kp, m, 0.03, 10.0)
+    a_k = affordance.stiffness_affordance(k, K_MIN, K_MAX)
+    return a_pos, a_k, affordance.coupled_affordance(a_pos, a_k)
+
+  a_pos, a_k, a = jax.jit(jax.vmap(one))(points, keypoints, masks, stiff)
+  want_pos = [1.0, 1 - math.tanh(0.9), 0.0]
+  want_k = [1.0, 1 - math.tanh(1.0), 1 - math.tanh(0.5)]
+  np.testing.assert_allclose(a_pos, want_pos, atol=1e-6)
+  np.testing.assert_allclose(a_k, want_k, atol=1e-6)
+  want = [p * (0.5 + 0.5 * k) for p, k in zip(want_pos, want_k)]
+  np.testing.assert_allclose(a, want, atol=1e-6)
+
+
+def test_heatmap_grid_values():
+  dist, k_hat, grid = affordance_heatmap.coupling_grid(num=31, tau=0.06)
+  assert grid.shape == (31, 31) and dist[-1] == pytest.approx(0.3) and k_hat[-1] == 1.0
+  assert grid[0, 0] == pytest.approx(1.0)  # at the keypoint, fully compliant
+  assert grid[-1, 0] == pytest.approx(0.5 + 0.5 * (1 - math.tanh(1.0)), abs=1e-6)
+  # Far edge, distance 0.3: a_pos = 1 - tanh(10 * 0.24); stiffness scales the other half.
+  a_far = 1 - math.tanh(2.4)
+  assert grid[0, -1] == pytest.approx(a_far, abs=1e-6)
+  assert grid[-1, -1] == pytest.approx(a_far * (0.5 + 0.5 * (1 - math.tanh(1.0))), abs=1e-6)
+  assert np.all(np.diff(grid, axis=0) <= 1e-7)  # stiffer never scores higher
+
+
+def test_heatmap_script_writes_png(tmp_path):
+  out = tmp_path / "fig" / "coupling.png"
+  assert affordance_heatmap.main(["--out", str(out)]) == 0
+  assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,140 @@
+"""Metrics against hand-computed values."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from impjax import metrics
+
+# --- compositionality ---------------------------------------------------------------------------
+
+
+def test_levenshtein_classic():
+  # kitten -> sitting: 2 substitutions + 1 insertion.
+  kitten = [ord(c) for c in "kitten"]
+  sitting = [ord(c) for c in "sitting"]
+  assert metrics.levenshtein(kitten, sitting) == 3
+  assert metrics.levenshtein([], [1, 2]) == 2
+  assert metrics.levenshtein([1, 2, 3], [1, 2, 3]) == 0
+
+
+def test_identical_sequences_score_one():
+  seqs = [[3, 1, 1], [3, 1, 1], [3, 1, 1]]
+  assert metrics.compositionality(seqs) == 1.0
+
+
+def test_known_edit_distances():
+  # One substitution in length 3: 1 - 1/3.
+  assert metrics.compositionality([[0, 1, 2], [0, 1, 3]]) == pytest.approx(2 / 3)
+  # Two insertions, normalised by the longer length 4: 1 - 2/4.
+  assert metrics.compositionality([[0, 1], [0, 1, 2, 3]]) == pytest.approx(0.5)
+  # Three sequences: pair distances 0, 2/2, 2/2 -> mean 2/3 -> score 1/3.
+  assert metrics.compositionality([[1, 2], [1, 2], [3]]) == pytest.approx(1 / 3)
+
+
+def test_atomic_tokens_never_match():
+  # Without the atomic rule these are identical.
+  assert metrics.compositionality([[0, 0], [0, 0]]) == 1.0
+  # Atomic (id 0) tokens do not match each other: 2 substitutions over length 2.
+  assert metrics.compositionality([[0, 0], [0, 0]], atomic_id=0) == 0.0
+  # One atomic token among three: distance 1/3.
+  assert metrics.compositionality([[2, 4, 1], [2, 4, 1]], atomic_id=4) == pytest.approx(2 / 3)
+  # A set of atomic ids.
+  assert metrics.compositionality([[5, 6], [5, 6]], atomic_id={5, 6}) == 0.0
+  # Atomic id that does not occur changes nothing.
+  assert metrics.compositionality([[1, 2], [1, 3]], atomic_id=0) == pytest.approx(0.5)
+
+
+def test_fewer_than_two_sequences():
+  assert metrics.compositionality([]) == 1.0
+  assert metrics.compositionality([[1, 2, 3]]) == 1.0
+
+
+def test_empty_sequences_pair():
+  assert metrics.normalized_levenshtein([], []) == 0.0
+  assert metrics.compositionality([[], [1]]) == 0.0
+
+
+# --- convergence time ---------------------------------------------------------------------------
+
+
+def test_convergence_reaches_and_stays():
+  steps = np.arange(10)
+  values = [0.0, 0.2, 0.5, 0.9, 0.96, 1.0, 1.0, 1.0, 1.0, 1.0]
+  c = metrics.convergence_time(steps, values)
+  assert c.index == 4 and c.step == 4.0 and c.plateau == 1.0
+
+
+def test_convergence_ignores_an_early_spike():
+  # Touches 1.0 at index 1, drops, then stays from index 3.
+  c = metrics.convergence_time(np.arange(6), [0.0, 1.0, 0.5, 0.97, 1.0, 1.0])
+  assert c.index == 3
+
+
+def test_convergence_on_wall_clock_axis():
+  seconds = np.array([0.0, 1.5, 3.1, 4.0, 7.25])
+  c = metrics.convergence_time(seconds, [0.0, 0.1, 0.99, 1.0, 1.0])
+  assert c.step == 3.1 and c.index == 2
+
+
+def test_convergence_normalises_offset_curves():
+  # Returns from -100 to -10: 95 % of the rise is -14.5.
+  values = [-100.0, -50.0, -15.0, -14.0, -10.0, -10.0]
+  c = metrics.convergence_time(np.arange(6) * 1000, values, plateau_frac=0.3)
+  assert c.plateau == -10.0 and c.step == 3000.0
+
+
+def test_convergence_smoothing():
+  values = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
+  assert metrics.convergence_time(np.arange(7), values).index == 3
+  # Centred 3-window: [0, 0, 1/3, 2/3, 1, 1, 1] -> first index >= 0.95 is 4.
+  assert metrics.convergence_time(np.arange(7), values, smooth=3).index == 4
+
+
+def test_convergence_target_never_reached_and_flat():
+  c = metrics.convergence_time(np.arange(3), [0.0, 0.5, 0.8], target=1.0)
+  assert c.index == -1 and math.isnan(c.step)
+  flat = metrics.convergence_time(np.arange(4), [0.3, 0.3, 0.3, 0.3])
+  assert flat.index == 0
+
+
+def test_normalize_curve():
+  np.testing.assert_allclose(metrics.normalize_curve([2.0, 4.0, 6.0]), [0.0, 0.5, 1.0])
+  np.testing.assert_allclose(metrics.normalize_curve([2.0, 4.0], lo=0.0, hi=8.0), [0.25, 0.5])
+  np.testing.assert_array_equal(metrics.normalize_curve([3.0, 3.0]), [0.0, 0.0])
+
+
+def test_mean_std_over_seeds():
+  grid, mean, std = metrics.mean_std_over_seeds([[0.0, 2.0], [2.0, 4.0]])
+  np.testing.assert_allclose(grid, [0, 1])
+  np.testing.assert_allclose(mean, [1.0, 3.0])
+  np.testing.assert_allclose(std, [1.0, 1.0])
+  # Different step grids are interpolated onto the overlap [0, 2].
+  grid, mean, std = metrics.mean_std_over_seeds(
+    [[0.0, 1.0, 2.0], [0.0, 4.0]], steps=[[0, 1, 2], [0, 2]]
+  )
+  np.testing.assert_allclose(grid, [0.0, 1.0, 2.0])
+  np.testing.assert_allclose(mean, [0.0, 1.5, 3.0])
+  np.testing.assert_allclose(std, [0.0, 0.5, 1.0])
+
+
+# --- interaction force --------------------------------------------------------------------------
+
+
+def test_max_force_only_over_successes():
+  stats = metrics.max_force_stats([10.0, 20.0, 30.0, 1000.0], [1, 1, 0, 0])
+  assert stats == (15.0, 5.0, 2)
+
+
+def test_max_force_none_succeed_is_nan_without_warnings():
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    stats = metrics.max_force_stats([10.0, 20.0], [False, False])
+  assert math.isnan(stats.mean) and math.isnan(stats.std) and stats.count == 0
+
+
+def test_max_force_ignores_nan_among_successes():
+  stats = metrics.max_force_stats([4.0, np.nan, 8.0], [True, True, True])
+  assert stats.mean == 6.0 and stats.count == 2
