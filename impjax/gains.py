@@ -238,11 +238,8 @@ def stiffness_from_force(
 def _axes(demo: Demo, options: FitOptions) -> list[str]:
   cols = demo.columns
   found = [k[len("err_") :] for k in cols if k.startswith("err_")]
-  axes = found if options.axes is None else [a for a in options.axes]
-  missing: list[str] = []
-  for col in ("t",):
-    if col not in cols:
-      missing.append(col)
+  axes = found if options.axes is None else list(options.axes)
+  missing = [] if "t" in cols else ["t"]
   if "energy" not in cols and "power" not in cols:
     missing.append("energy (or power)")
   if not axes:
