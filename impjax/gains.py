@@ -28,9 +28,10 @@ column names, comma separated). Columns, all of equal length, one row per sample
 Derivative schemes
 ------------------
 - ``central`` (default, for continuous demonstrators such as a human): at interior samples
-  ``K_dot_i = (K_{i+1} - K_{i-1}) / (t_{i+1} - t_{i-1})``, regressed on ``|eps_i|`` and the
-  mean power over the same window ``(E_i + E_{i+1}) / (t_{i+1} - t_{i-1})`` (times
-  ``control_dt``), so energy and stiffness change cover exactly the same interval.
+  ``K_dot_i = (K_{i+1} - K_{i-1}) / (t_{i+1} - t_{i-1})`` -- exactly the mean of K_dot over
+  that window -- regressed on the window means of ``|eps|`` (Simpson's rule on the three
+  samples) and of the power (``(E_i + E_{i+1}) / (t_{i+1} - t_{i-1})``, exact; times
+  ``control_dt``), so all three cover the same interval (4th-order consistent).
 - ``forward`` (for logs of the discrete controller, ``K_{n+1} = K_n + dt (beta |eps_n| - gamma
   E_n)``): ``K_dot_n = (K_{n+1} - K_n) / dt`` against ``|eps_n|`` and ``E_n``. Exact on such logs.
 
