@@ -100,6 +100,10 @@ two position servos on the finger slides, driven with the same command.
     </body>
   </worldbody>
 
+  <contact>
+    <exclude body1="left_finger" body2="right_finger"/>
+  </contact>
+
   <actuator>
     <motor name="tau1" joint="joint1" ctrlrange="-87 87"/>
     <motor name="tau2" joint="joint2" ctrlrange="-87 87"/>

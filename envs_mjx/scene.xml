@@ -6,9 +6,6 @@ cheap and its height is a single geom_pos entry that domain randomisation moves)
           cone="pyramidal">
     <flag eulerdamp="disable"/>
   </option>
-  <custom>
-    <numeric name="max_contact_points" data="4"/>
-  </custom>
   <visual>
     <global offwidth="640" offheight="480"/>
   </visual>

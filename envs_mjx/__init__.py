@@ -1,0 +1,49 @@
+"""MJX Panda tasks: ``envs_mjx.make(name, **overrides)``, ``envs_mjx.names()``."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from impjax import _xla_flags  # noqa: F401  (before JAX initialises a backend)
+
+# name -> module; each task module has ``default_config()`` and ``make(config)``.
+_TASKS = {
+  "lift": "envs_mjx.lift",
+  "door": "envs_mjx.door",
+  "wipe": "envs_mjx.wipe",
+  "cleanup": "envs_mjx.cleanup",
+}
+
+
+def _available() -> dict[str, str]:
+  out = {}
+  for name, module in _TASKS.items():
+    if importlib.util.find_spec(module) is not None:
+      out[name] = module
+  return out
+
+
+def names() -> list[str]:
+  """The registered task names."""
+  return sorted(_available())
+
+
+def default_config(name: str):
+  return importlib.import_module(_module(name)).default_config()
+
+
+def _module(name: str) -> str:
+  tasks = _available()
+  if name not in tasks:
+    raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(sorted(tasks))}")
+  return tasks[name]
+
+
+def make(name: str, **overrides: Any):
+  """Builds task ``name``; ``overrides`` replace TaskConfig, controller or primitive fields."""
+  from envs_mjx.base import apply_overrides
+
+  module = importlib.import_module(_module(name))
+  config = apply_overrides(module.default_config(), overrides)
+  return module.make(config)

@@ -1,0 +1,512 @@
+"""Panda primitive environment: the shared machinery of every task.
+
+One ``step`` is one primitive call (MAPLE's layout); ``control_step`` is one low-level control
+step, for trainers that keep every env busy (an env whose primitive finished takes its next
+action at once) and for benchmarks. Every physics substep runs the impedance controller on fresh
+kinematics; every control step runs the primitive logic and the adaptive stiffness law.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from envs_mjx import physics
+from impjax import affordance
+from impjax.control import (
+  ControllerConfig,
+  adaptive_stiffness_step,
+  consumed_energy,
+  interpolate_setpoint,
+  operational_space_torque,
+  wrap_angle,
+  yaw_of,
+  yaw_rotation,
+)
+from impjax.methods import MethodConfig, get_method
+from impjax.primitives import (
+  NUM_STIFFNESS,
+  POSITION_PARAM_DIM,
+  PRIMITIVE_NAMES,
+  PrimitiveConfig,
+  PrimitiveState,
+  primitive_command,
+  reach_point,
+  start_primitive,
+)
+
+ASSET_DIR = os.path.dirname(__file__)
+ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+# robosuite's Panda initial posture: EE at about (-0.10, 0, 1.00), gripper pointing down.
+HOME_QPOS = np.array([0.0, np.pi / 16, 0.0, -np.pi / 2 - np.pi / 3, 0.0, np.pi - 0.2, np.pi / 4])
+FINGER_OPEN = 0.04
+
+
+@struct.dataclass
+class State:
+  """Brax/Playground-style env state."""
+
+  data: mjx.Data
+  obs: jax.Array
+  reward: jax.Array
+  done: jax.Array
+  metrics: dict[str, jax.Array]
+  info: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+  """Everything a task run depends on; defaults in one place, tasks override."""
+
+  method: str = "imp-hrl"
+  sim_dt: float = 0.005  # MAPLE: 0.002; 0.005 is stable here and 2.5x cheaper
+  control_dt: float = 0.1  # 10 Hz control as MAPLE
+  horizon: int = 150  # low-level control steps per episode
+  solver_iterations: int = 4
+  ls_iterations: int = 6
+  reward_scale: float = 5.0
+  aff_penalty: float = 15.0  # MAPLE's aff_penalty_fac
+  aff_scale: float = 10.0  # lambda
+  stiffness_aff_scale: float = 1.0  # lambda_K
+  coupling_weight: float = 0.5  # w
+  skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
+  gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
+  # Domain randomisation, drawn afresh on every reset.
+  table_friction: tuple[float, float] = (0.5, 1.2)
+  table_height: tuple[float, float] = (-0.02, 0.02)  # offset from 0.80 m
+  init_qpos_noise: float = 0.05  # rad, uniform per arm joint: moves the initial EE position
+  max_qvel: float = 100.0  # beyond this the physics is declared unstable
+  controller: ControllerConfig = ControllerConfig()
+  primitives: PrimitiveConfig = PrimitiveConfig()
+
+
+def apply_overrides(config: TaskConfig, overrides: dict[str, Any]) -> TaskConfig:
+  """``make(name, beta=2.0, horizon=100, ...)``: top-level, controller or primitive fields."""
+  top, ctrl, prim = {}, {}, {}
+  top_names = {f.name for f in dataclasses.fields(TaskConfig)}
+  ctrl_names = {f.name for f in dataclasses.fields(ControllerConfig)}
+  prim_names = {f.name for f in dataclasses.fields(PrimitiveConfig)}
+  for key, value in overrides.items():
+    if key in top_names:
+      top[key] = value
+    elif key in ctrl_names:
+      ctrl[key] = value
+    elif key in prim_names:
+      prim[key] = value
+    else:
+      valid = sorted(top_names | ctrl_names | prim_names)
+      raise ValueError(f"unknown env option {key!r}; valid options: {', '.join(valid)}")
+  config = dataclasses.replace(config, **top)
+  if ctrl:
+    config = dataclasses.replace(config, controller=dataclasses.replace(config.controller, **ctrl))
+  if prim:
+    config = dataclasses.replace(config, primitives=dataclasses.replace(config.primitives, **prim))
+  return config
+
+
+class PandaPrimitiveEnv:
+  """Base class. Subclasses set ``xml_name`` and implement the task hooks."""
+
+  xml_name: str = ""
+  # Geoms whose contact with the robot counts as interaction force (task sets them).
+  force_geom_names: tuple[str, ...] = ("table_top",)
+  robot_geom_names: tuple[str, ...] = ("hand_capsule", "left_pad", "right_pad")
+
+  def __init__(self, config: TaskConfig):
+    self.config = config
+    self.method: MethodConfig = get_method(config.method)
+    for s in config.skills:
+      if s not in PRIMITIVE_NAMES:
+        raise ValueError(f"unknown skill {s!r}; valid skills: {', '.join(PRIMITIVE_NAMES)}")
+    n_sub = config.control_dt / config.sim_dt
+    if abs(n_sub - round(n_sub)) > 1e-6 or n_sub < 1:
+      raise ValueError(
+        f"control_dt ({config.control_dt}) must be a whole multiple of sim_dt ({config.sim_dt})"
+      )
+    self.n_substeps = int(round(n_sub))
+    ctrl = config.controller
+    if not (0 < ctrl.k_min < ctrl.k_max):
+      raise ValueError(f"need 0 < k_min < k_max, got [{ctrl.k_min}, {ctrl.k_max}]")
+    # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
+    if np.sqrt(ctrl.k_max) * config.sim_dt > 0.5:
+      raise ValueError(
+        f"k_max={ctrl.k_max} with sim_dt={config.sim_dt} is unstable "
+        f"(sqrt(k_max)*sim_dt = {np.sqrt(ctrl.k_max) * config.sim_dt:.2f} > 0.5): "
+        "lower k_max or sim_dt"
+      )
+
+    mj_model = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, self.xml_name))
+    mj_model.opt.timestep = config.sim_dt
+    mj_model.opt.iterations = config.solver_iterations
+    mj_model.opt.ls_iterations = config.ls_iterations
+    self._mj_model = mj_model
+    self._mjx_model = mjx.put_model(mj_model)
+
+    self._site = mj_model.site("grip_site").id
+    self._hand_body = mj_model.body("hand").id
+    self._arm_qpos = np.array([mj_model.joint(j).qposadr[0] for j in ARM_JOINTS])
+    self._arm_dof = np.array([mj_model.joint(j).dofadr[0] for j in ARM_JOINTS])
+    names = [mj_model.actuator(i).name for i in range(mj_model.nu)]
+    self._arm_act = np.array([names.index(f"tau{i}") for i in range(1, 8)])
+    self._finger_act = np.array([i for i, n in enumerate(names) if n.startswith("finger")], int)
+    self._finger_qpos = np.array(
+      [mj_model.joint(f"finger_joint{i}").qposadr[0] for i in (1, 2) if self._has_joint(f"finger_joint{i}")],
+      int,
+    )
+    self._robot_geoms = np.array(
+      [mj_model.geom(g).id for g in self.robot_geom_names if self._has_geom(g)], int
+    )
+    self._force_geoms = np.array([mj_model.geom(g).id for g in self.force_geom_names], int)
+    self._table_geoms = np.array([mj_model.geom("table_top").id, mj_model.geom("table_body").id])
+    self._table_top = mj_model.geom("table_top").id
+
+    self._skill_ids = np.array([PRIMITIVE_NAMES.index(s) for s in config.skills], np.int32)
+    self.num_primitives = len(config.skills)
+    extra = NUM_STIFFNESS if self.method.stiffness_action else 0
+    self.max_param_dim = max(POSITION_PARAM_DIM[i] for i in self._skill_ids) + extra
+    self.action_size = self.num_primitives + self.max_param_dim
+    self.primitive_names = tuple(config.skills)
+    self._max_calls = int(max(config.primitives.max_calls[i] for i in self._skill_ids))
+    self._post_init()
+    self.observation_size = int(jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs.shape[-1])
+
+  # ---- task hooks -----------------------------------------------------------------------------
+  def _post_init(self) -> None:
+    pass
+
+  def _reset_task(self, rng: jax.Array, qpos: jax.Array, table_z: jax.Array) -> tuple[jax.Array, dict]:
+    """Places objects; returns qpos and task info."""
+    raise NotImplementedError
+
+  def _task_obs(self, data: mjx.Data, info: dict) -> jax.Array:
+    raise NotImplementedError
+
+  def _task_reward(self, data: mjx.Data, info: dict) -> tuple[jax.Array, jax.Array, dict]:
+    """Returns (reward in [0, 1] before scaling, success 0/1, updated task info)."""
+    raise NotImplementedError
+
+  def keypoints(self, data: mjx.Data, info: dict) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Affordance keypoints for every global primitive id.
+
+    Returns (points (7, N, 3), mask (7, N) bool, tau (7, 3)). A primitive with an all-False mask
+    gets affordance 0 (MAPLE's empty list); set ``self._aff_exempt`` for those scored 1.
+    """
+    raise NotImplementedError
+
+  # ---- properties -----------------------------------------------------------------------------
+  @property
+  def mj_model(self) -> mujoco.MjModel:
+    return self._mj_model
+
+  @property
+  def mjx_model(self) -> mjx.Model:
+    return self._mjx_model
+
+  @property
+  def dt(self) -> float:
+    return self.config.control_dt
+
+  def _has_joint(self, name: str) -> bool:
+    return mujoco.mj_name2id(self._mj_model, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
+
+  def _has_geom(self, name: str) -> bool:
+    return mujoco.mj_name2id(self._mj_model, mujoco.mjtObj.mjOBJ_GEOM, name) >= 0
+
+  # ---- model randomisation --------------------------------------------------------------------
+  def randomized_model(self, info: dict) -> mjx.Model:
+    """The per-env model: table height and friction from ``info`` (vmaps over envs)."""
+    m = self._mjx_model
+    geom_pos = m.geom_pos.at[self._table_geoms, 2].add(info["table_dz"])
+    geom_friction = m.geom_friction.at[self._table_top, 0].set(info["table_friction"])
+    return m.replace(geom_pos=geom_pos, geom_friction=geom_friction)
+
+  # ---- kinematics helpers ---------------------------------------------------------------------
+  def ee_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+    return data.site_xpos[self._site], data.site_xmat[self._site].reshape(3, 3)
+
+  def gripper_opening(self, data: mjx.Data) -> jax.Array:
+    if self._finger_qpos.size == 0:
+      return jnp.zeros(())
+    return jnp.sum(data.qpos[self._finger_qpos]) / (2 * FINGER_OPEN)
+
+  def arm_torque(self, m: mjx.Model, d: mjx.Data, info: dict) -> jax.Array:
+    """Impedance-control torques for the arm joints on (fresh) data ``d``."""
+    ctrl = self.config.controller
+    pos, rot = self.ee_pose(d)
+    jacp, jacr = mjx.jac(m, d, pos, self._hand_body)
+    jacp, jacr = jacp[self._arm_dof].T, jacr[self._arm_dof].T
+    mass = mjx.full_m(m, d)[self._arm_dof][:, self._arm_dof]
+    k = info["stiffness"]
+    return operational_space_torque(
+      jacp=jacp,
+      jacr=jacr,
+      mass_matrix=mass,
+      bias=d.qfrc_bias[self._arm_dof],
+      q=d.qpos[self._arm_qpos],
+      qvel=d.qvel[self._arm_dof],
+      pos=pos,
+      rot=rot,
+      target_pos=info["setpoint"],
+      target_rot=yaw_rotation(info["setpoint_yaw"]),
+      stiffness_pos=k[:3],
+      stiffness_rot=jnp.array([ctrl.k_roll_pitch, ctrl.k_roll_pitch, k[3]]),
+      damping_ratio=ctrl.damping_ratio,
+      posture=jnp.asarray(HOME_QPOS),
+      nullspace_kp=ctrl.nullspace_kp,
+      torque_limit=jnp.asarray(TORQUE_LIMIT),
+    )
+
+  def interaction_force(self, d: mjx.Data) -> jax.Array:
+    """Summed normal force between the robot and the task's force geoms (N)."""
+    fn = physics.contact_normal_forces(d)
+    mask = physics.pair_mask(d, self._robot_geoms, self._force_geoms)
+    return jnp.sum(jnp.where(mask, fn, 0.0))
+
+  # ---- reset ----------------------------------------------------------------------------------
+  def reset(self, rng: jax.Array) -> State:
+    cfg = self.config
+    rng, k_fric, k_h, k_q, k_task = jax.random.split(rng, 5)
+    table_friction = jax.random.uniform(k_fric, (), minval=cfg.table_friction[0], maxval=cfg.table_friction[1])
+    table_dz = jax.random.uniform(k_h, (), minval=cfg.table_height[0], maxval=cfg.table_height[1])
+    table_z = 0.8 + table_dz
+    qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+    noise = jax.random.uniform(k_q, (7,), minval=-cfg.init_qpos_noise, maxval=cfg.init_qpos_noise)
+    qpos = qpos.at[self._arm_qpos].set(jnp.asarray(HOME_QPOS, jnp.float32) + noise)
+    qpos = qpos.at[self._finger_qpos].set(FINGER_OPEN)
+    qpos, task_info = self._reset_task(k_task, qpos, table_z)
+
+    info: dict[str, Any] = {"table_dz": table_dz, "table_friction": table_friction}
+    m = self.randomized_model(info)
+    data = mjx.make_data(m)
+    ctrl = jnp.zeros(self._mj_model.nu).at[self._finger_act].set(FINGER_OPEN)
+    data = data.replace(qpos=qpos, ctrl=ctrl)
+    data = mjx.forward(m, data)
+    pos, rot = self.ee_pose(data)
+    yaw = yaw_of(rot)
+    n_p = self.max_param_dim
+    info.update(
+      rng=rng,
+      table_z=table_z,
+      prim=start_primitive(jnp.int32(self._skill_ids[0]), jnp.zeros(n_p), pos, yaw),
+      stiffness=jnp.full((NUM_STIFFNESS,), cfg.controller.fixed_stiffness, jnp.float32),
+      setpoint=pos,
+      setpoint_yaw=yaw,
+      gripper_ctrl=jnp.asarray(FINGER_OPEN, jnp.float32),
+      gripper_closed=jnp.zeros(()),
+      needs_action=jnp.array(True),
+      primitive_done=jnp.array(False),
+      transition_valid=jnp.array(False),
+      steps=jnp.zeros((), jnp.int32),
+      affordance=jnp.ones(()),
+      energy=jnp.zeros(()),
+      prim_max_force=jnp.zeros(()),
+      last_reward=jnp.zeros(()),
+      **task_info,
+    )
+    metrics = {
+      "success": jnp.zeros(()),
+      "max_contact_force": jnp.zeros(()),
+      "unstable": jnp.zeros(()),
+      "clipped_params": jnp.zeros(()),
+      "num_primitives": jnp.zeros(()),
+    }
+    obs = self._obs(data, info)
+    return State(data=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics, info=info)
+
+  # ---- observation ----------------------------------------------------------------------------
+  def _obs(self, data: mjx.Data, info: dict) -> jax.Array:
+    ctrl = self.config.controller
+    pos, rot = self.ee_pose(data)
+    yaw = yaw_of(rot)
+    k_hat = (info["stiffness"] - ctrl.k_min) / (ctrl.k_max - ctrl.k_min)
+    robot = jnp.concatenate(
+      [
+        pos,
+        jnp.array([jnp.cos(2 * yaw), jnp.sin(2 * yaw)]),  # the gripper is symmetric under pi
+        jnp.atleast_1d(self.gripper_opening(data)),
+        jnp.atleast_1d(info["gripper_closed"]),
+        k_hat,
+        jnp.atleast_1d(info["table_z"]),
+        jnp.atleast_1d(info["steps"] / self.config.horizon),
+      ]
+    )
+    return jnp.concatenate([robot, self._task_obs(data, info)]).astype(jnp.float32)
+
+  # ---- action decoding and affordance ---------------------------------------------------------
+  def decode_action(self, action: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(global primitive id, params clipped to [-1, 1], number of clipped entries)."""
+    if action.shape[-1] != self.action_size:
+      raise ValueError(
+        f"action has shape {action.shape}; expected (..., {self.action_size}) = "
+        f"{self.num_primitives} primitive scores + {self.max_param_dim} parameters"
+      )
+    local = jnp.argmax(action[: self.num_primitives])
+    raw = action[self.num_primitives :]
+    clipped = jnp.sum(jnp.abs(raw) > 1.0).astype(jnp.float32)
+    return jnp.asarray(self._skill_ids)[local], jnp.clip(raw, -1.0, 1.0), clipped
+
+  def initial_stiffness(self, prim_id: jax.Array, params: jax.Array) -> jax.Array:
+    ctrl = self.config.controller
+    if not self.method.stiffness_action:
+      return jnp.full((NUM_STIFFNESS,), ctrl.fixed_stiffness, jnp.float32)
+    offset = jnp.asarray(POSITION_PARAM_DIM)[prim_id]
+    padded = jnp.concatenate([params, jnp.zeros(NUM_STIFFNESS)])
+    k_raw = jax.lax.dynamic_slice(padded, (offset,), (NUM_STIFFNESS,))
+    return ctrl.k_min + (ctrl.k_max - ctrl.k_min) * (k_raw + 1.0) / 2.0
+
+  _aff_exempt: tuple[int, ...] = (0, 5, 6)  # atomic, open, close always score 1
+
+  def primitive_affordance(self, data: mjx.Data, info: dict, prim_id, params, stiffness) -> jax.Array:
+    cfg = self.config
+    points, mask, tau = self.keypoints(data, info)
+    point = reach_point(prim_id, params, cfg.primitives)
+    a_pos = affordance.position_affordance(point, points[prim_id], mask[prim_id], tau[prim_id], cfg.aff_scale)
+    if self.method.coupling:
+      ctrl = cfg.controller
+      a_k = affordance.stiffness_affordance(stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale)
+      a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight)
+    else:
+      a = a_pos
+    exempt = jnp.isin(prim_id, jnp.asarray(self._aff_exempt))
+    return jnp.where(exempt, 1.0, a)
+
+  # ---- stepping -------------------------------------------------------------------------------
+  def control_step(self, state: State, action: jax.Array) -> State:
+    """One control step. ``action`` is latched only when ``info['needs_action']``."""
+    cfg = self.config
+    ctrl_cfg = cfg.controller
+    info = dict(state.info)
+    data = state.data
+    m = self.randomized_model(info)
+    pos, rot = self.ee_pose(data)
+    yaw = yaw_of(rot)
+
+    # Latch a new primitive where the previous one finished.
+    latch = info["needs_action"]
+    prim_id, params, clipped = self.decode_action(action)
+    k0 = self.initial_stiffness(prim_id, params)
+    aff = self.primitive_affordance(data, info, prim_id, params, k0)
+    new_prim = start_primitive(prim_id, params, pos, yaw)
+    select = lambda a, b: jax.tree.map(lambda x, y: jnp.where(latch, x, y), a, b)
+    info["prim"] = select(new_prim, info["prim"])
+    info["stiffness"] = jnp.where(latch, k0, info["stiffness"])
+    info["affordance"] = jnp.where(latch, aff, info["affordance"])
+    info["setpoint"] = jnp.where(latch, pos, info["setpoint"])
+    info["setpoint_yaw"] = jnp.where(latch, yaw, info["setpoint_yaw"])
+    info["prim_max_force"] = jnp.where(latch, 0.0, info["prim_max_force"])
+    metrics = dict(state.metrics)
+    metrics["clipped_params"] = metrics["clipped_params"] + jnp.where(latch, clipped, 0.0)
+    metrics["num_primitives"] = metrics["num_primitives"] + latch
+
+    # Primitive logic -> waypoint -> setpoint.
+    command, prim_state = primitive_command(info["prim"], pos, yaw, cfg.primitives)
+    info["prim"] = prim_state
+    lim = cfg.primitives.position_limits
+    waypoint = jnp.clip(command.waypoint, jnp.asarray(lim[0]), jnp.asarray(lim[1]))
+    interpolate = ctrl_cfg.interpolate and self.method.interpolate
+    if interpolate:
+      setpoint = interpolate_setpoint(info["setpoint"], waypoint, ctrl_cfg.max_pos_step)
+      dyaw = wrap_angle(command.yaw - info["setpoint_yaw"])
+      setpoint_yaw = info["setpoint_yaw"] + jnp.clip(dyaw, -ctrl_cfg.max_yaw_step, ctrl_cfg.max_yaw_step)
+    else:
+      setpoint, setpoint_yaw = waypoint, command.yaw
+    info["setpoint"], info["setpoint_yaw"] = setpoint, setpoint_yaw
+    info["gripper_closed"] = jnp.where(command.gripper > 0, 1.0, jnp.where(command.gripper < 0, 0.0, info["gripper_closed"]))
+
+    # Physics substeps with the impedance controller on fresh kinematics.
+    grip_rate = cfg.gripper_speed * cfg.sim_dt
+
+    def substep(carry, _):
+      d, grip, energy, fmax = carry
+      grip = jnp.clip(grip - command.gripper * grip_rate, 0.0, FINGER_OPEN)
+
+      def controller(dd):
+        tau = self.arm_torque(m, dd, info)
+        c = jnp.zeros(self._mj_model.nu).at[self._arm_act].set(tau)
+        return c.at[self._finger_act].set(grip)
+
+      d, c = physics.step_with_controller(m, d, controller)
+      energy = energy + consumed_energy(c[self._arm_act], d.qvel[self._arm_dof], cfg.sim_dt)
+      fmax = jnp.maximum(fmax, self.interaction_force(d))
+      return (d, grip, energy, fmax), None
+
+    carry0 = (data, info["gripper_ctrl"], jnp.zeros(()), jnp.zeros(()))
+    (new_data, grip, energy, fmax), _ = jax.lax.scan(substep, carry0, None, length=self.n_substeps)
+
+    # Instability guard: keep the last good data, end the episode, never propagate NaN.
+    finite = jnp.all(jnp.isfinite(new_data.qpos)) & jnp.all(jnp.isfinite(new_data.qvel))
+    stable = finite & jnp.all(jnp.abs(new_data.qvel) < cfg.max_qvel)
+    new_data = jax.tree.map(lambda a, b: jnp.where(stable, a, b), new_data, data)
+    fmax = jnp.where(stable, fmax, 0.0)
+    energy = jnp.where(stable, energy, 0.0)
+    info["gripper_ctrl"] = grip
+    info["energy"] = energy
+    info["prim_max_force"] = jnp.maximum(info["prim_max_force"], fmax)
+
+    # Adaptive stiffness from this control step's feedback error and consumed energy.
+    pos2, rot2 = self.ee_pose(new_data)
+    error = jnp.concatenate([setpoint - pos2, jnp.atleast_1d(wrap_angle(setpoint_yaw - yaw_of(rot2)))])
+    if ctrl_cfg.adaptive and self.method.adaptive:
+      info["stiffness"] = adaptive_stiffness_step(
+        info["stiffness"],
+        error,
+        energy,
+        beta=ctrl_cfg.beta,
+        gamma=ctrl_cfg.gamma,
+        dt=cfg.control_dt,
+        k_min=ctrl_cfg.k_min,
+        k_max=ctrl_cfg.k_max,
+      )
+
+    # Episode bookkeeping (the horizon counts low-level steps, as MAPLE).
+    steps = info["steps"] + 1
+    info["steps"] = steps
+    out_of_time = steps >= cfg.horizon
+    prim_done = command.done | out_of_time | ~stable
+    done = out_of_time | ~stable
+    info["primitive_done"] = prim_done
+    # MAPLE drops a primitive that overran the horizon; an unstable one is dropped too.
+    info["transition_valid"] = prim_done & stable & (command.done | ~out_of_time)
+    info["needs_action"] = prim_done
+
+    env_reward, success, task_info = self._task_reward(new_data, info)
+    info.update(task_info)
+    info["last_reward"] = env_reward
+    reward = env_reward * cfg.reward_scale + affordance.affordance_penalty(info["affordance"], cfg.aff_penalty)
+    metrics["success"] = jnp.maximum(metrics["success"], success)
+    metrics["max_contact_force"] = jnp.maximum(metrics["max_contact_force"], fmax)
+    metrics["unstable"] = jnp.maximum(metrics["unstable"], 1.0 - stable)
+    obs = self._obs(new_data, info)
+    return State(
+      data=new_data,
+      obs=obs,
+      reward=jnp.where(prim_done & stable, reward, 0.0),
+      done=done.astype(jnp.float32),
+      metrics=metrics,
+      info=info,
+    )
+
+  def step(self, state: State, action: jax.Array) -> State:
+    """One whole primitive call (up to the longest primitive's call limit of control steps)."""
+    info = dict(state.info)
+    info["needs_action"] = jnp.array(True)
+    state = state.replace(info=info)
+
+    def body(carry, _):
+      s, active = carry
+      nxt = self.control_step(s, action)
+      s = jax.tree.map(lambda a, b: jnp.where(active, a, b), nxt, s)
+      active = active & ~nxt.info["primitive_done"]
+      return (s, active), None
+
+    (state, _), _ = jax.lax.scan(body, (state, jnp.array(True)), None, length=self._max_calls)
+    return state

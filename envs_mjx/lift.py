@@ -1,0 +1,101 @@
+"""Lift: one cube on the table; success when it is lifted 0.20 m (the paper's appendix).
+
+Shaping as MAPLE's Lift (reach + grasp terms) plus a lift term, because the paper's success
+height (0.20 m) is five times MAPLE's (0.04 m): ``(1 - tanh(10 d)) + 0.25 grasped
++ 0.75 grasped * clip(lift / 0.20)``, 2.25 on success, normalised to [0, 1].
+"""
+
+from __future__ import annotations
+
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from envs_mjx import physics
+from envs_mjx.base import PandaPrimitiveEnv, TaskConfig
+from impjax.primitives import PrimitiveConfig
+
+CUBE_HALF = 0.02
+LIFT_SUCCESS = 0.20
+
+
+def default_config() -> TaskConfig:
+  return TaskConfig(
+    skills=("atomic", "reach", "grasp", "push", "open"),
+    # Reach must get the cube 0.20 m up, above MAPLE's 0.95 m ceiling.
+    primitives=PrimitiveConfig(xyz_bounds=((-0.30, -0.30, 0.80), (0.15, 0.30, 1.10))),
+  )
+
+
+class LiftEnv(PandaPrimitiveEnv):
+  xml_name = "lift.xml"
+  force_geom_names = ("table_top",)
+
+  def _post_init(self) -> None:
+    m = self._mj_model
+    self._cube_body = m.body("cube").id
+    self._cube_qpos = m.joint("cube_joint").qposadr[0]
+    self._cube_geom = m.geom("cube").id
+    self._pads = (m.geom("left_pad").id, m.geom("right_pad").id)
+
+  def _reset_task(self, rng, qpos, table_z):
+    k_xy, k_yaw = jax.random.split(rng)
+    xy = jax.random.uniform(k_xy, (2,), minval=-0.03, maxval=0.03)
+    yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+    quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+    a = self._cube_qpos
+    qpos = qpos.at[a : a + 3].set(jnp.array([xy[0], xy[1], table_z + CUBE_HALF]))
+    qpos = qpos.at[a + 3 : a + 7].set(quat)
+    return qpos, {}
+
+  def cube_pos(self, data: mjx.Data) -> jax.Array:
+    return data.xpos[self._cube_body]
+
+  def grasped(self, data: mjx.Data) -> jax.Array:
+    """Both finger pads touch the cube."""
+    dist = physics.contact_dist(data)
+    touching = []
+    for pad in self._pads:
+      mask = physics.pair_mask(data, jnp.array([pad]), jnp.array([self._cube_geom]))
+      touching.append(jnp.any(mask & (dist < 0.002)))
+    return (touching[0] & touching[1]).astype(jnp.float32)
+
+  def _task_obs(self, data, info):
+    cube = self.cube_pos(data)
+    ee, _ = self.ee_pose(data)
+    quat = data.xquat[self._cube_body]
+    return jnp.concatenate([cube, quat, cube - ee, jnp.atleast_1d(cube[2] - info["table_z"])])
+
+  def _task_reward(self, data, info):
+    cube = self.cube_pos(data)
+    ee, _ = self.ee_pose(data)
+    lift = cube[2] - (info["table_z"] + CUBE_HALF)
+    grasped = self.grasped(data)
+    success = (lift >= LIFT_SUCCESS).astype(jnp.float32)
+    shaped = (
+      1.0
+      - jnp.tanh(10.0 * jnp.linalg.norm(ee - cube))
+      + 0.25 * grasped
+      + 0.75 * grasped * jnp.clip(lift / LIFT_SUCCESS, 0.0, 1.0)
+    )
+    reward = jnp.where(success > 0, 2.25, shaped) / 2.25
+    return reward, success, {}
+
+  def keypoints(self, data, info):
+    cube = self.cube_pos(data)
+    # Reach keypoint above the table centre at the success height (MAPLE: +0.10 m for its
+    # 0.04 m criterion); grasp at the cube; push has none (always penalised).
+    reach_kp = jnp.array([0.0, 0.0, info["table_z"] + 0.20])
+    points = jnp.zeros((7, 1, 3))
+    points = points.at[2, 0].set(reach_kp).at[1, 0].set(reach_kp).at[3, 0].set(cube)
+    mask = jnp.zeros((7, 1), bool).at[1:4, 0].set(True)
+    tau = jnp.full((7, 3), 0.06).at[3].set(0.03).at[2].set(jnp.array([0.08, 0.08, 0.10]))
+    return points, mask, tau
+
+
+def make(config: TaskConfig) -> LiftEnv:
+  return LiftEnv(config)
+
+
+__all__ = ["LiftEnv", "default_config", "make"]
