@@ -37,8 +37,9 @@ def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
   """Per-env `where` over pytrees with a leading batch axis."""
 
   def sel(a, b):
-    p = pred.reshape(pred.shape + (1,) * (a.ndim - 1))
-    return jnp.where(p, a, b)
+    p = pred.reshape(pred.shape + (1,) * (b.ndim - 1))
+    # Keep `on_false`'s dtype so both `lax.cond` branches agree even if reset and step differ.
+    return jnp.where(p, a, b).astype(b.dtype)
 
   return jax.tree.map(sel, on_true, on_false)
 

@@ -86,10 +86,12 @@ def paper() -> SACConfig:
 
 
 def fast() -> SACConfig:
-  """Many parallel envs, short epochs, larger learning rates: learns in minutes on a GPU.
+  """Many parallel envs, short epochs, larger learning rates and faster targets.
 
-  With N envs an epoch is `16 N` control steps (roughly 16 N / call-length transitions) and
-  64 updates of 512, so the update-to-data ratio stays near MAPLE's for N ~ 1-4k.
+  With N envs an epoch is 16 control steps per env (16 N env steps, about 16 N / mean call
+  length transitions) and 64 updates of 512 rows in 4 rollout/update chunks. This reuses each
+  transition far less than MAPLE's 1000 x 1024 updates per 3000 env steps; raise
+  `updates_per_epoch` for sample efficiency, lower it for wall-clock throughput.
   """
   return SACConfig(
     policy_hidden_layer_sizes=(256, 256),

@@ -37,7 +37,7 @@ AXIS = "i"
 
 
 class NonFiniteLossError(FloatingPointError):
-  """A loss became NaN/inf; `params` holds the last good `AgentParams` (before the epoch)."""
+  """A loss became NaN/inf in epoch `epoch` (1-based); `params` are the last good ones."""
 
   def __init__(self, message: str, *, epoch: int, env_steps: int, params: Any, metrics: Metrics):
     super().__init__(message)
@@ -431,7 +431,7 @@ def train(
       raise NonFiniteLossError(
         f"non-finite loss in epoch {epoch + 1} (env step {env_steps}); "
         "`params` holds the last good parameters",
-        epoch=epoch,
+        epoch=epoch + 1,
         env_steps=env_steps,
         params=last_good,
         metrics=metrics,
