@@ -21,7 +21,7 @@ class ControllerConfig:
   # Adaptive law K <- clip(K + dt (beta |eps| - gamma E)): beta in 1/(s^3 m) (1/(s^3 rad) for
   # yaw), gamma in 1/(s^3 J). beta = gamma = 0 gives a fixed-gain primitive.
   beta: float = 1000.0
-  gamma: float = 50.0
+  gamma: float = 10.0
   adaptive: bool = True
   # Setpoint interpolation: the setpoint moves toward the primitive's waypoint by at most this
   # much per control step, so stiffness never meets a step in the error. MAPLE sends waypoints

@@ -1,0 +1,110 @@
+"""Primitives on the Lift scene: reaching accuracy, a scripted lift, compliance vs force."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_mjx
+from impjax.primitives import GRASP, PUSH, REACH
+
+N = 32
+
+
+def _norm(x, bounds):
+  lo, hi = np.asarray(bounds[0]), np.asarray(bounds[1])
+  return 2.0 * (x - lo) / (hi - lo) - 1.0
+
+
+def _action(env, prim_name, position_params, k_norm=None):
+  """MAPLE-layout actions for a batch: one-hot primitive, position params, then stiffness."""
+  n, p = env.num_primitives, position_params.shape[1]
+  a = np.zeros((position_params.shape[0], env.action_size), np.float32)
+  a[:, env.primitive_names.index(prim_name)] = 1.0
+  a[:, n : n + p] = position_params
+  if k_norm is not None:
+    a[:, n + p : n + p + 4] = k_norm
+  return jnp.asarray(a)
+
+
+def _k_norm(k, env):
+  c = env.config.controller
+  return 2.0 * (k - c.k_min) / (c.k_max - c.k_min) - 1.0
+
+
+@pytest.fixture(scope="module")
+def lift():
+  env = envs_mjx.make("lift")
+  return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+def test_reach_hits_random_targets(lift):
+  env, reset, step = lift
+  cfg = env.config.primitives
+  rng = np.random.default_rng(0)
+  hits = []
+  for rep in range(2):  # 64 targets in two batches of the shared batch size
+    state = reset(jax.random.split(jax.random.PRNGKey(100 + rep), N))
+    lo, hi = np.array(cfg.xyz_bounds[0]), np.array(cfg.xyz_bounds[1])
+    lo[2] = 0.86  # above the table (its top is at 0.78-0.82 m) and the cube
+    targets = rng.uniform(lo, hi, size=(N, 3))
+    action = _action(env, "reach", _norm(targets, cfg.xyz_bounds), _k_norm(150.0, env))
+    state = step(state, action)
+    ee = np.asarray(state.data.site_xpos[:, env._site])
+    dist = np.linalg.norm(ee - targets, axis=1)
+    assert np.all(np.asarray(state.info["prim"].prim_id) == REACH)
+    assert np.all(np.asarray(state.info["prim"].calls) <= 15)
+    hits.append(dist < 0.02 + 1e-3)
+  rate = np.mean(np.concatenate(hits))
+  assert rate >= 0.95, f"reach hit rate {rate:.2f}"
+
+
+def test_scripted_grasp_then_reach_lifts_cube(lift):
+  env, reset, step = lift
+  cfg = env.config.primitives
+  state = reset(jax.random.split(jax.random.PRNGKey(7), N))
+  cube = np.asarray(state.data.xpos[:, env._cube_body])
+  quat = np.asarray(state.data.xquat[:, env._cube_body])
+  yaw = 2 * np.arctan2(quat[:, 3], quat[:, 0])
+  grasp_yaw = (yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4  # a cube is symmetric under 90 deg
+  params = np.concatenate(
+    [_norm(cube, cfg.grasp_push_xyz_bounds), (grasp_yaw / cfg.yaw_range)[:, None]], axis=1
+  )
+  state = step(state, _action(env, "grasp", params, _k_norm(150.0, env)))
+  assert np.all(np.asarray(state.info["prim"].prim_id) == GRASP)
+  target = cube.copy()
+  target[:, 2] = 1.08
+  state = step(state, _action(env, "reach", _norm(target, cfg.xyz_bounds), _k_norm(150.0, env)))
+  lifted = np.asarray(state.data.xpos[:, env._cube_body, 2]) - np.asarray(state.info["table_z"])
+  success = np.asarray(state.metrics["success"])
+  assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f}"
+  assert np.mean(lifted >= 0.2 + 0.02) >= 0.9  # still up at the end, not only at one instant
+  assert np.all(np.asarray(state.metrics["unstable"]) == 0)
+
+
+def test_compliant_push_into_table_gives_lower_force():
+  # A fixed table height and no adaptation, so the commanded penetration and Kz are exact.
+  env = envs_mjx.make(
+    "lift",
+    table_height=(0.0, 0.0),
+    adaptive=False,
+    grasp_push_xyz_bounds=((-0.30, -0.30, 0.70), (0.15, 0.30, 0.85)),
+  )
+  cfg = env.config.primitives
+  reset = jax.jit(jax.vmap(env.reset))
+  step = jax.jit(jax.vmap(env.step))
+  n = 4
+  state0 = reset(jax.random.split(jax.random.PRNGKey(3), n))
+  # Pad bottoms sit 1.2 cm below the grip site: aim the site so they go 2 cm into the table.
+  src = np.tile(np.array([[-0.15, 0.15, 0.80 + 0.012 - 0.02]]), (n, 1))
+  pos_params = np.concatenate([_norm(src, cfg.grasp_push_xyz_bounds), np.zeros((n, 3))], axis=1)
+  forces = {}
+  for kz in (30.0, 300.0):
+    k = np.array([150.0, 150.0, kz, 150.0])
+    state = step(state0, _action(env, "push", pos_params, _k_norm(k, env)))
+    assert np.all(np.asarray(state.info["prim"].prim_id) == PUSH)
+    forces[kz] = np.asarray(state.metrics["max_contact_force"])
+  assert np.all(forces[300.0] > 0.0), "the stiff push never touched the table"
+  assert np.all(forces[30.0] < forces[300.0]), forces
