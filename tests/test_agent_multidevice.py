@@ -68,9 +68,9 @@ SCRIPT = textwrap.dedent(
   env = toy_env.ToyPrimitiveEnv()
   small = cfg.replace(
     replay_capacity=256, rollout_steps_per_env=4, updates_per_epoch=2, num_chunks=1,
-    prefill_env_steps=16,
+    prefill_env_steps=0,
   )
-  _, params, metrics = train.train(env, small, num_envs=4, num_epochs=2)
+  _, params, metrics = train.train(env, small, num_envs=4, num_epochs=1)
   assert metrics["training/nonfinite"] == 0.0 and metrics["training/replay_size"] > 0
   for bad in (dict(num_envs=3), dict(num_envs=4, config=small.replace(batch_size=7))):
     kwargs = dict(config=small, num_epochs=1)

@@ -13,7 +13,7 @@ import math
 
 @dataclasses.dataclass(frozen=True)
 class SACConfig:
-  """Hybrid SAC settings (MAPLE's names where it has one)."""
+  """Hybrid SAC settings. The field defaults are the `fast` preset; `paper()` overrides them."""
 
   # Networks.
   policy_hidden_layer_sizes: tuple[int, ...] = (256, 256)
@@ -33,17 +33,17 @@ class SACConfig:
   # Replay (global capacity, split over devices).
   replay_capacity: int = 1_000_000
   # Epoch structure.
-  env_steps_per_epoch: int = 3000  # low-level steps for the whole batch; see rollout_steps
-  rollout_steps_per_env: int | None = None  # overrides env_steps_per_epoch when set
-  updates_per_epoch: int = 1000
-  num_chunks: int = 1  # rollout/update alternations per epoch
+  env_steps_per_epoch: int = 3000  # low-level steps for the whole batch, if not per env:
+  rollout_steps_per_env: int | None = 16  # control steps per env per epoch (overrides)
+  updates_per_epoch: int = 64
+  num_chunks: int = 4  # rollout/update alternations per epoch
   prefill_env_steps: int = 30_000  # low-level steps with the initial policy before training
   # Entropy targets (MAPLE: 0.5 log K and -P; 0.97 log K and 0 during the schedule).
   target_entropy_factor_s: float = 0.5
   init_target_entropy_factor_s: float = 0.97
   target_entropy_p: float | None = None  # None: -max_param_dim
   init_target_entropy_p: float = 0.0
-  entropy_schedule_epochs: int = 200
+  entropy_schedule_epochs: int = 20
 
   def rollout_steps(self, num_envs: int) -> int:
     """Control steps every env takes per epoch (a multiple of `num_chunks`)."""
@@ -65,7 +65,10 @@ class SACConfig:
 
 
 def paper() -> SACConfig:
-  """MAPLE / IMP-HRL paper settings (one env per learner, 512x512, Adam 3e-5)."""
+  """MAPLE / IMP-HRL paper settings (512x512, Adam 3e-5, 3000 env steps + 1000 updates).
+
+  The task reward scale (5) and affordance lambda (10) of the paper's table are env settings.
+  """
   return SACConfig(
     policy_hidden_layer_sizes=(512, 512),
     q_hidden_layer_sizes=(512, 512),
@@ -93,22 +96,7 @@ def fast() -> SACConfig:
   transition far less than MAPLE's 1000 x 1024 updates per 3000 env steps; raise
   `updates_per_epoch` for sample efficiency, lower it for wall-clock throughput.
   """
-  return SACConfig(
-    policy_hidden_layer_sizes=(256, 256),
-    q_hidden_layer_sizes=(256, 256),
-    policy_learning_rate=3e-4,
-    q_learning_rate=3e-4,
-    alpha_learning_rate=3e-4,
-    batch_size=512,
-    tau=5e-3,
-    discount=0.99,
-    replay_capacity=1_000_000,
-    rollout_steps_per_env=16,
-    updates_per_epoch=64,
-    num_chunks=4,
-    prefill_env_steps=30_000,
-    entropy_schedule_epochs=20,
-  )
+  return SACConfig()
 
 
 PRESETS = {"paper": paper, "fast": fast}

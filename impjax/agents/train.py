@@ -28,7 +28,7 @@ import optax
 from impjax.agents import acting, replay
 from impjax.agents import losses as losses_lib
 from impjax.agents import networks as networks_lib
-from impjax.agents.config import SACConfig
+from impjax.agents.config import SACConfig, get_config
 from impjax.agents.types import PrimitiveEnv, Transition
 
 Params = Any
@@ -283,9 +283,10 @@ def train(
   A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
   `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
 
-  `make_policy(params, deterministic=False)` gives `policy(obs, key) -> (action, extras)`.
+  `config` defaults to the `fast` preset. `make_policy(params, deterministic=False)` gives
+  `policy(obs, key) -> (action, extras)`.
   """
-  config = config or SACConfig()
+  config = config or get_config()
   if (num_epochs is None) == (num_env_steps is None):
     raise ValueError("give exactly one of num_epochs and num_env_steps")
   if env.action_size != env.num_primitives + env.max_param_dim:
