@@ -397,12 +397,13 @@ def train(
 
   env_steps = 0
   start = time.time()
-  metrics: Metrics = {}
+  prefill_metrics: Metrics = {}
   if prefill_steps > 0:
     ts, pstats = prefill_fn(ts)
     env_steps += prefill_env_steps
     pstats = jax.device_get(_unreplicate(pstats))
-    metrics["prefill/transitions"] = float(pstats["transitions"])
+    prefill_metrics["prefill/transitions"] = float(pstats["transitions"])
+  metrics: Metrics = dict(prefill_metrics)
   last_good = _unreplicate(ts.learner).agent_params()
 
   for epoch in range(num_epochs):
@@ -413,7 +414,7 @@ def train(
     env_steps += env_steps_per_epoch
     episodes = float(m.pop("episodes"))
     sums = {k: float(m.pop(k)) for k in list(m) if k.endswith("_sum")}
-    metrics = {f"training/{k}": float(v) for k, v in m.items()}
+    metrics = {**prefill_metrics, **{f"training/{k}": float(v) for k, v in m.items()}}
     metrics["training/episodes"] = episodes
     for k, v in sums.items():
       metrics[f"training/{k[: -len('_sum')]}"] = v / episodes if episodes else float("nan")
