@@ -135,6 +135,7 @@ class _EvalCarry:
   success: jax.Array
   max_contact_force: jax.Array
   sequence: jax.Array  # [N, T] primitive ids, -1 padded
+  stiffness_sum: jax.Array  # [N, A] summed over the episode's control steps (zeros if none)
 
 
 def make_evaluator(
@@ -149,8 +150,10 @@ def make_evaluator(
 
   Runs `num_control_steps` control steps from fresh resets (choose the horizon plus the
   longest primitive). Returns `success`, `episode_return`, `episode_length`,
-  `primitive_calls`, `max_contact_force`, `finished` (episode ended in the window) and
-  `primitive_sequence` `[N, num_control_steps]` (-1 padded), all for the first episode.
+  `primitive_calls`, `max_contact_force`, `finished` (episode ended in the window),
+  `primitive_sequence` `[N, num_control_steps]` (-1 padded) and `mean_stiffness` `[N, A]`
+  (the env's `info["stiffness"]` averaged over the episode; zeros if it has none), all for the
+  first episode.
   """
   policy = networks_lib.make_inference_fn(networks)
   k = env.num_primitives
@@ -167,6 +170,9 @@ def make_evaluator(
       success=jnp.zeros((num_envs,)),
       max_contact_force=jnp.zeros((num_envs,)),
       sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
+      stiffness_sum=jnp.zeros(
+        (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
+      ),
     )
 
     def body(c: _EvalCarry, step_key):
@@ -190,6 +196,8 @@ def make_evaluator(
         success=jnp.where(c.active, ns.metrics["success"], c.success),
         max_contact_force=jnp.where(c.active, ns.metrics["max_contact_force"], c.max_contact_force),
         sequence=sequence,
+        stiffness_sum=c.stiffness_sum
+        + jnp.where(c.active[:, None], ns.info.get("stiffness", c.stiffness_sum), 0.0),
       )
       return c, None
 
@@ -202,6 +210,7 @@ def make_evaluator(
       "max_contact_force": carry.max_contact_force,
       "finished": ~carry.active,
       "primitive_sequence": carry.sequence,
+      "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
     }
 
   return jax.jit(evaluate)

@@ -22,6 +22,7 @@ from typing import Any
 
 import flax.struct
 import jax
+import numpy as np
 import jax.numpy as jnp
 import optax
 
@@ -271,6 +272,8 @@ def train(
   checkpoint_fn: Callable[[int, int, AgentParams], None] | None = None,
   checkpoint_every: int = 10,
   restore_params: AgentParams | None = None,
+  state_checkpoint_fn: Callable[[int, int, Any], None] | None = None,
+  restore_state_fn: Callable[[Any], tuple[Any, int]] | None = None,
   max_devices_per_host: int | None = None,
   stop_on_nonfinite: bool = True,
 ) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
@@ -282,6 +285,11 @@ def train(
   `checkpoint_fn(epoch, env_steps, params)` every `checkpoint_every` epochs and at the end.
   A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
   `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
+
+  `state_checkpoint_fn(epoch, env_steps, state)` receives the whole per-device training state
+  (learner, optimisers, replay, envs, rng; host arrays) alongside `checkpoint_fn`; give
+  `restore_state_fn(like) -> (state, env_steps)` to continue such a run exactly where it stopped
+  (no prefill; the epoch counter, replay and entropy schedule carry on).
 
   `config` defaults to the `fast` preset. `make_policy(params, deterministic=False)` gives
   `policy(obs, key) -> (action, extras)`.
@@ -398,7 +406,12 @@ def train(
   env_steps = 0
   start = time.time()
   prefill_metrics: Metrics = {}
-  if prefill_steps > 0:
+  start_epoch = 0
+  if restore_state_fn is not None:
+    restored, env_steps = restore_state_fn(jax.device_get(ts))
+    ts = jax.tree.map(lambda new, old: jax.device_put(new, old.sharding), restored, ts)
+    start_epoch = int(np.asarray(restored.epoch).reshape(-1)[0])
+  elif prefill_steps > 0:
     ts, pstats = prefill_fn(ts)
     env_steps += prefill_env_steps
     pstats = jax.device_get(_unreplicate(pstats))
@@ -406,7 +419,7 @@ def train(
   metrics: Metrics = dict(prefill_metrics)
   last_good = _unreplicate(ts.learner).agent_params()
 
-  for epoch in range(num_epochs):
+  for epoch in range(start_epoch, num_epochs):
     t0 = time.time()
     ts, m = epoch_fn(ts)
     m = jax.device_get(_unreplicate(m))
@@ -446,6 +459,8 @@ def train(
       progress_fn(env_steps, metrics)
     if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
       checkpoint_fn(epoch + 1, env_steps, last_good)
+    if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
+      state_checkpoint_fn(epoch + 1, env_steps, jax.device_get(ts))
 
   params = jax.device_get(last_good)
   return make_policy_factory(networks), params, metrics

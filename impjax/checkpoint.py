@@ -1,0 +1,93 @@
+"""Run folders: config, metrics, orbax checkpoints, and loading a trained policy back.
+
+Layout of a run folder::
+
+  config.json          task, method, preset, env overrides, SAC config, seed, num_envs
+  metrics.jsonl        one JSON object per epoch (and per eval)
+  tb/                  TensorBoard event files
+  checkpoints/<epoch>/ full training state (resume); the last ``KEEP`` are kept
+  params/<epoch>/      agent parameters only (eval, render)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+
+KEEP = 2
+
+
+def _steps(folder: str) -> list[int]:
+  if not os.path.isdir(folder):
+    return []
+  return sorted(int(n) for n in os.listdir(folder) if n.isdigit())
+
+
+def latest_step(run_dir: str, kind: str = "checkpoints") -> int | None:
+  steps = _steps(os.path.join(run_dir, kind))
+  return steps[-1] if steps else None
+
+
+def save_tree(run_dir: str, kind: str, step: int, tree: Any, keep: int = KEEP) -> str:
+  """Saves ``tree`` under ``run_dir/kind/step`` atomically; prunes all but the last ``keep``."""
+  folder = os.path.abspath(os.path.join(run_dir, kind))
+  os.makedirs(folder, exist_ok=True)
+  path = os.path.join(folder, str(step))
+  if os.path.exists(path):
+    shutil.rmtree(path)
+  checkpointer = ocp.StandardCheckpointer()
+  checkpointer.save(path, jax.device_get(tree))
+  checkpointer.wait_until_finished()
+  for old in _steps(folder)[:-keep]:
+    shutil.rmtree(os.path.join(folder, str(old)), ignore_errors=True)
+  return path
+
+
+def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
+  """Restores the tree saved at ``step`` with the structure, shapes and dtypes of ``like``."""
+  path = os.path.abspath(os.path.join(run_dir, kind, str(step)))
+  target = jax.tree.map(ocp.utils.to_shape_dtype_struct, jax.device_get(like))
+  return ocp.StandardCheckpointer().restore(path, target)
+
+
+def write_config(run_dir: str, config: dict) -> None:
+  os.makedirs(run_dir, exist_ok=True)
+  with open(os.path.join(run_dir, "config.json"), "w") as f:
+    json.dump(config, f, indent=2, default=str)
+
+
+def read_config(run_dir: str) -> dict:
+  path = os.path.join(run_dir, "config.json")
+  if not os.path.exists(path):
+    raise FileNotFoundError(f"{run_dir} is not a run folder (no config.json); train one first")
+  with open(path) as f:
+    return json.load(f)
+
+
+def load_policy(run_dir: str, deterministic: bool = True):
+  """(env, policy(obs, key) -> action, config) from a run folder's latest parameters."""
+  import envs_mjx
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+
+  cfg = read_config(run_dir)
+  env = envs_mjx.make(cfg["task"], method=cfg["method"], **cfg.get("env_overrides", {}))
+  sac = sac_config.SACConfig(**_tuples(cfg["sac"]))
+  networks = sac_train.make_networks(env, sac)
+  step = latest_step(run_dir, "params")
+  if step is None:
+    raise FileNotFoundError(f"{run_dir} has no saved parameters yet (params/ is empty)")
+  like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
+  params = restore_tree(run_dir, "params", step, like)
+  make_policy = sac_train.make_policy_factory(networks)
+  return env, make_policy(params, deterministic=deterministic), cfg
+
+
+def _tuples(d: dict) -> dict:
+  """JSON turns tuples into lists; dataclass fields here want tuples."""
+  return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}

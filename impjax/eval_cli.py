@@ -1,0 +1,95 @@
+"""``impjax eval RUN_DIR``: deterministic evaluation of a trained run.
+
+Prints the success rate, the max interaction force (mean ± std over successful episodes),
+compositionality (over successful episodes' primitive sequences) and the mean stiffness, and
+writes them to ``RUN_DIR/eval.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+  p.add_argument("run_dir", help="a run folder made by impjax train")
+  p.add_argument("--episodes", type=int, default=100)
+  p.add_argument("--seed", type=int, default=12345)
+  p.add_argument("--stochastic", action="store_true", help="sample actions instead of argmax/mean")
+  p.add_argument("--out", default=None, help="JSON path (default RUN_DIR/eval.json)")
+
+
+def evaluate_run(run_dir: str, episodes: int, seed: int = 12345, deterministic: bool = True):
+  """Evaluates the run's latest parameters; returns a dict of results (host floats/lists)."""
+  import jax
+  import numpy as np
+
+  from impjax import checkpoint, metrics
+  from impjax.agents import acting
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+
+  env, _, cfg = checkpoint.load_policy(run_dir, deterministic)
+  sac = sac_config.SACConfig(**checkpoint._tuples(cfg["sac"]))
+  networks = sac_train.make_networks(env, sac)
+  step = checkpoint.latest_step(run_dir, "params")
+  like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
+  params = checkpoint.restore_tree(run_dir, "params", step, like)
+  evaluator = acting.make_evaluator(
+    env,
+    networks,
+    num_envs=episodes,
+    num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+    deterministic=deterministic,
+  )
+  out = jax.device_get(evaluator(params.policy, jax.random.PRNGKey(seed)))
+  success = np.asarray(out["success"]) > 0.5
+  forces = metrics.max_force_stats(out["max_contact_force"], success)
+  seqs = [
+    [int(p) for p in row if p >= 0] for row, ok in zip(out["primitive_sequence"], success) if ok
+  ]
+  atomic = [i for i, n in enumerate(env.primitive_names) if n == "atomic"]
+  names = env.primitive_names
+  result = {
+    "run_dir": run_dir,
+    "params_epoch": step,
+    "episodes": episodes,
+    "success_rate": float(success.mean()),
+    "max_force_mean": float(forces.mean),
+    "max_force_std": float(forces.std),
+    "compositionality": float(metrics.compositionality(seqs, atomic)) if seqs else float("nan"),
+    "mean_episode_return": float(np.mean(out["episode_return"])),
+    "mean_primitive_calls": float(np.mean(out["primitive_calls"])),
+    "sample_sequences": [[names[i] for i in s] for s in seqs[:5]],
+  }
+  if "mean_stiffness" in out:
+    result["mean_stiffness"] = [float(v) for v in np.mean(out["mean_stiffness"], axis=0)]
+  return result
+
+
+def run(args: argparse.Namespace) -> int:
+  if not os.path.isdir(args.run_dir):
+    print(f"impjax eval: error: no run folder {args.run_dir}", file=sys.stderr)
+    return 2
+  try:
+    r = evaluate_run(args.run_dir, args.episodes, args.seed, not args.stochastic)
+  except FileNotFoundError as e:
+    print(f"impjax eval: error: {e}", file=sys.stderr)
+    return 2
+  print(f"run {r['run_dir']} (params of epoch {r['params_epoch']}), {r['episodes']} episodes")
+  print(f"  success rate        {100 * r['success_rate']:.1f} %")
+  print(f"  max interaction F   {r['max_force_mean']:.1f} ± {r['max_force_std']:.1f} N (successes)")
+  print(f"  compositionality    {r['compositionality']:.3f}")
+  if "mean_stiffness" in r:
+    k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
+    print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
+  print(f"  mean return         {r['mean_episode_return']:.2f}")
+  for s in r["sample_sequences"]:
+    print("   ", " -> ".join(s))
+  path = args.out or os.path.join(args.run_dir, "eval.json")
+  with open(path, "w") as f:
+    json.dump(r, f, indent=2)
+  print(f"wrote {path}")
+  return 0

@@ -1,0 +1,226 @@
+"""``impjax train``: train IMP-HRL, MAPLE or an ablation on a task, with logs and checkpoints.
+
+Bare ``impjax train`` runs the small CPU default (Lift, IMP-HRL, 32 envs, a few minutes) that
+the README's first command uses. Everything lands in the run folder (``--out``): config.json,
+metrics.jsonl, TensorBoard logs (tb/), full-state checkpoints at every eval (checkpoints/) and
+agent parameters (params/). ``--resume`` continues an interrupted run from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+
+DEFAULTS = dict(task="lift", method="imp-hrl", preset="fast", num_envs=32, env_steps=60_000)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+  p.add_argument("--task", default=DEFAULTS["task"], help="lift | door | wipe | cleanup")
+  p.add_argument(
+    "--method", default=DEFAULTS["method"], help="imp-hrl | maple | case1 | case2 | case3"
+  )
+  p.add_argument("--preset", default=DEFAULTS["preset"], help="SAC preset: fast | paper")
+  p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument(
+    "--env-steps",
+    type=int,
+    default=DEFAULTS["env_steps"],
+    help="low-level control steps over all envs, prefill included",
+  )
+  p.add_argument("--eval-every", type=int, default=10, help="epochs between evals/checkpoints")
+  p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
+  p.add_argument("--out", default=None, help="run folder (default runs/TASK-METHOD-sSEED)")
+  p.add_argument("--resume", action="store_true", help="continue the run in --out")
+  p.add_argument("--beta", type=float, default=None, help="adaptive law beta override")
+  p.add_argument("--gamma", type=float, default=None, help="adaptive law gamma override")
+  p.add_argument(
+    "--env",
+    action="append",
+    default=[],
+    metavar="KEY=VALUE",
+    help="env override (repeatable), e.g. --env horizon=100",
+  )
+  p.add_argument(
+    "--sac",
+    action="append",
+    default=[],
+    metavar="KEY=VALUE",
+    help="SAC config override (repeatable), e.g. --sac batch_size=1024",
+  )
+  p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
+
+
+def _parse_kv(items: list[str], what: str) -> dict:
+  out = {}
+  for item in items:
+    if "=" not in item:
+      raise ValueError(f"{what} override {item!r} is not KEY=VALUE")
+    key, value = item.split("=", 1)
+    try:
+      out[key] = json.loads(value)
+    except json.JSONDecodeError:
+      out[key] = value
+    if isinstance(out[key], list):
+      out[key] = tuple(tuple(v) if isinstance(v, list) else v for v in out[key])
+  return out
+
+
+def _error(msg: str) -> int:
+  print(f"impjax train: error: {msg}", file=sys.stderr)
+  return 2
+
+
+def run(args: argparse.Namespace) -> int:
+  from impjax.methods import get_method
+
+  out = args.out or os.path.join("runs", f"{args.task}-{args.method}-s{args.seed}")
+  if args.resume:
+    from impjax import checkpoint
+
+    try:
+      saved = checkpoint.read_config(out)
+    except FileNotFoundError as e:
+      return _error(str(e))
+    run_cfg = saved
+  else:
+    try:
+      get_method(args.method)
+      env_overrides = _parse_kv(args.env, "env")
+      if args.beta is not None:
+        env_overrides["beta"] = args.beta
+      if args.gamma is not None:
+        env_overrides["gamma"] = args.gamma
+      sac_overrides = _parse_kv(args.sac, "SAC")
+    except ValueError as e:
+      return _error(str(e))
+    if os.path.exists(os.path.join(out, "config.json")):
+      return _error(f"{out} already holds a run: pass --resume to continue it, or another --out")
+    run_cfg = dict(
+      task=args.task,
+      method=args.method,
+      preset=args.preset,
+      num_envs=args.num_envs,
+      seed=args.seed,
+      env_steps=args.env_steps,
+      eval_every=args.eval_every,
+      eval_envs=args.eval_envs,
+      env_overrides=env_overrides,
+      sac_overrides=sac_overrides,
+    )
+  try:
+    return _train(run_cfg, out, resume=args.resume, progress=not args.no_progress)
+  except ValueError as e:
+    return _error(str(e))
+
+
+def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
+  import jax
+  from tqdm import tqdm
+
+  import envs_mjx
+  from impjax import checkpoint
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+  from impjax.run_logging import RunLogger
+
+  env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
+  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
+  if not resume:
+    run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
+    checkpoint.write_config(out, run_cfg)
+  num_envs = run_cfg["num_envs"]
+  horizon = env.config.horizon
+  eval_fn = sac_train.make_eval_fn(
+    env,
+    sac,
+    num_envs=run_cfg["eval_envs"],
+    num_control_steps=horizon + max(env.config.primitives.max_calls),
+    seed=run_cfg["seed"] + 10_000,
+  )
+  restore = None
+  if resume:
+    step = checkpoint.latest_step(out)
+    if step is None:
+      return _error(f"{out} has no checkpoint to resume from")
+    restore = step
+
+  total = run_cfg["env_steps"]
+  logger = RunLogger(out)
+  bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
+  last = {"steps": 0}
+  t_start = time.time()
+
+  def progress_fn(env_steps: int, metrics: dict) -> None:
+    logger.log(env_steps, metrics)
+    bar.update(env_steps - last["steps"])
+    last["steps"] = env_steps
+    post = {
+      "sps": f"{metrics.get('training/sps', float('nan')):.0f}",
+      "return": f"{metrics.get('training/episode_return', float('nan')):.2f}",
+    }
+    if "eval/episode_success" in metrics:
+      last["eval"] = metrics["eval/episode_success"]
+    if "eval" in last:
+      post["eval_success"] = f"{last['eval']:.2f}"
+    bar.set_postfix(post)
+    if not progress:
+      print(
+        f"[{time.time() - t_start:7.1f}s] steps {env_steps}/{total} "
+        + " ".join(f"{k}={v}" for k, v in post.items()),
+        flush=True,
+      )
+
+  def params_fn(epoch: int, env_steps: int, params) -> None:
+    checkpoint.save_tree(out, "params", epoch, params)
+
+  def state_fn(epoch: int, env_steps: int, state) -> None:
+    checkpoint.save_tree(out, "checkpoints", epoch, {"state": state, "env_steps": env_steps})
+
+  def restore_fn(like):
+    tree = checkpoint.restore_tree(out, "checkpoints", restore, {"state": like, "env_steps": 0})
+    return tree["state"], int(tree["env_steps"])
+
+  try:
+    _, params, metrics = sac_train.train(
+      env,
+      sac,
+      num_envs=num_envs,
+      seed=run_cfg["seed"],
+      num_env_steps=total,
+      progress_fn=progress_fn,
+      eval_fn=eval_fn,
+      eval_every=run_cfg["eval_every"],
+      checkpoint_fn=params_fn,
+      checkpoint_every=run_cfg["eval_every"],
+      state_checkpoint_fn=state_fn,
+      restore_state_fn=restore_fn if resume else None,
+    )
+  except sac_train.NonFiniteLossError as e:
+    bar.close()
+    checkpoint.save_tree(out, "params", e.epoch, e.params)
+    logger.close()
+    print(
+      f"impjax train: stopped: {e}. Saved the last good parameters to {out}/params/{e.epoch}. "
+      "Lower the learning rates (--sac policy_learning_rate=...) or the reward scale.",
+      file=sys.stderr,
+    )
+    return 1
+  except KeyboardInterrupt:
+    bar.close()
+    logger.close()
+    print(f"\ninterrupted; continue with: impjax train --out {out} --resume", file=sys.stderr)
+    return 130
+  bar.close()
+  logger.close()
+  success = metrics.get("eval/episode_success", math.nan)
+  print(
+    f"done: {metrics.get('training/env_steps', total)} env steps in "
+    f"{time.time() - t_start:.0f} s; final eval success {success:.2f}; run folder {out}"
+  )
+  return 0
