@@ -162,7 +162,7 @@ def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
     last["steps"] = env_steps
     post = {
       "sps": f"{metrics.get('training/sps', float('nan')):.0f}",
-      "return": f"{metrics.get('training/episode_return', float('nan')):.2f}",
+      "reward": f"{metrics.get('training/primitive_reward', float('nan')):.2f}",
     }
     if "eval/episode_success" in metrics:
       last["eval"] = metrics["eval/episode_success"]

@@ -108,6 +108,7 @@ def control_step(
     "episode_success_sum": fmean_done(nstate.metrics["success"]),
     "episode_max_contact_force_sum": fmean_done(nstate.metrics["max_contact_force"]),
     "transitions": jnp.sum(mask, dtype=jnp.float32),
+    "transition_reward": jnp.sum(jnp.where(mask, reward, 0.0)),
     "dropped_transitions": jnp.sum(finished & ~valid, dtype=jnp.float32),
   }
 

@@ -426,6 +426,10 @@ def train(
     epoch_time = time.time() - t0
     env_steps += env_steps_per_epoch
     episodes = float(m.pop("episodes"))
+    transitions = float(m.get("transitions", 0.0))
+    # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
+    # episode returns only arrive when an episode ends.
+    m["primitive_reward"] = float(m.pop("transition_reward")) / max(transitions, 1.0)
     sums = {k: float(m.pop(k)) for k in list(m) if k.endswith("_sum")}
     metrics = {**prefill_metrics, **{f"training/{k}": float(v) for k, v in m.items()}}
     metrics["training/episodes"] = episodes
