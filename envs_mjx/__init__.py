@@ -5,7 +5,15 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+import contextlib
+import io
+
 from impjax import _xla_flags  # noqa: F401  (before JAX initialises a backend)
+
+# MJX prints "Failed to import warp" when the optional MJX-Warp backend is absent; we use the
+# JAX implementation, so keep that line out of users' logs.
+with contextlib.redirect_stdout(io.StringIO()):
+  from mujoco import mjx  # noqa: F401
 
 # name -> module; each task module has ``default_config()`` and ``make(config)``.
 _TASKS = {
