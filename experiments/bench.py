@@ -1,0 +1,565 @@
+"""``impjax bench``: physics / control / primitive throughput of the MJX envs vs MuJoCo C.
+
+Per task and batch size, on the current JAX device:
+- ``mjx``: control steps/s (jitted, vmapped ``env.control_step`` in a ``lax.scan``, random
+  uniform actions), physics steps/s (``n_substeps`` x control steps/s, the impedance controller
+  on fresh kinematics every substep) and primitive calls/s (jitted, vmapped ``env.step``);
+- ``mjx-raw``: plain ``mjx.step`` in a ``lax.scan``, no controller (the controller's overhead);
+- ``mujoco-c`` (one env, one thread, an ``mj_step`` loop) and ``mujoco-c-rollout``
+  (``mujoco.rollout`` over the batch, ``nthread = os.cpu_count()``): raw physics on the same
+  ``env.mj_model``, the CPU baseline;
+- ``c`` (``--backend c`` or ``all``): the env's controller with MuJoCo C physics through a
+  jitted host callback (:mod:`impjax.backend_c`), control and physics steps/s.
+Raw physics runs from the envs' reset states under a constant gravity-compensation torque, so
+the arm hovers as under the controller and MuJoCo C sees the contacts it would see in the task.
+MJX cost does not depend on the state (every branch is computed), so batches are tiled from 8
+distinct resets to save a compile. Compile time is measured ahead of time
+(``jit(...).lower().compile()``) and reported separately; a warm-up run is excluded; figures are
+the median of the timed repeats.
+
+Also reported: the "emitter guard", jitted kinematics of an 8-deep hinge chain: ~1 ms with the
+XLA:CPU flag of :mod:`impjax._xla_flags` in effect, ~1 s without (see docs/benchmarks.md).
+
+``impjax bench --task lift --num-envs 1,64,1024 [--json out.json] [--steps N] [--all]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from impjax import _xla_flags  # noqa: F401  (before JAX starts)
+
+ALL_BATCH_SIZES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
+CPU_MAX_ENVS = 1024  # --all on CPU: larger batches only get slower per env and take minutes
+GUARD_SLOW_MS = 20.0  # the chain takes ~1 ms when the flag works, ~1 s when it does not
+NUM_DISTINCT_RESETS = 8
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+  parser.add_argument("--task", default="lift", help="registered task (envs_mjx.names())")
+  parser.add_argument(
+    "--num-envs", default="1,64,1024", help="comma-separated batch sizes (default 1,64,1024)"
+  )
+  parser.add_argument(
+    "--steps", type=int, default=5, help="control steps per timed scan (default 5)"
+  )
+  parser.add_argument("--repeats", type=int, default=3, help="timed repeats, median reported")
+  parser.add_argument(
+    "--budget-s",
+    type=float,
+    default=60.0,
+    help="per figure: fewer repeats (at least 1) when one run takes longer than this / repeats",
+  )
+  parser.add_argument("--json", type=pathlib.Path, default=None, help="write results here")
+  parser.add_argument(
+    "--all",
+    action="store_true",
+    help=f"every task over batch sizes {ALL_BATCH_SIZES[0]}..{ALL_BATCH_SIZES[-1]} as memory "
+    f"allows (CPU: up to {CPU_MAX_ENVS}, see --max-envs)",
+  )
+  parser.add_argument("--max-envs", type=int, default=None, help="cap the batch sizes of --all")
+  parser.add_argument(
+    "--backend",
+    choices=("mjx", "c", "all"),
+    default="mjx",
+    help="env physics backend(s) to time with the controller: MJX, MuJoCo C via a jitted "
+    "host callback (impjax.backend_c), or both",
+  )
+  parser.add_argument("--no-primitive", action="store_true", help="skip primitive calls/s")
+  parser.add_argument("--no-c", action="store_true", help="skip the MuJoCo C baselines")
+  parser.add_argument("--seed", type=int, default=0)
+
+
+# ---- device and timing helpers --------------------------------------------------------------
+def cpu_model() -> str:
+  try:
+    with open("/proc/cpuinfo") as f:
+      for line in f:
+        if line.startswith("model name"):
+          return line.split(":", 1)[1].strip()
+  except OSError:
+    pass
+  return platform.processor() or platform.machine()
+
+
+def device_description() -> str:
+  """E.g. ``cpu (cpu): Intel(R) Xeon(R) Processor, 2 cores`` or ``gpu (NVIDIA H100 ...)``."""
+  import jax
+
+  dev = jax.devices()[0]
+  count = f"{jax.device_count()}x " if jax.device_count() > 1 else ""
+  host = f"{cpu_model()}, {os.cpu_count()} cores"
+  return f"{dev.platform} ({count}{dev.device_kind}); host CPU: {host}"
+
+
+def _block(x: Any) -> Any:
+  import jax
+
+  return jax.block_until_ready(x)
+
+
+def time_call(
+  fn: Callable[[], Any], repeats: int, budget_s: float, min_sample_s: float = 0.2
+) -> tuple[float, int]:
+  """Median wall time of one ``fn()`` over timed samples, after one untimed warm-up call.
+
+  A sample loops ``fn`` enough times to last ``min_sample_s`` (timer and dispatch noise);
+  fewer samples (at least one) when ``repeats`` of them would exceed ``budget_s``.
+  Returns (seconds per call, number of samples).
+  """
+  t = time.perf_counter()
+  _block(fn())
+  warm = max(time.perf_counter() - t, 1e-9)
+  inner = max(1, int(min_sample_s // warm))
+  n = max(1, min(repeats, int(budget_s // (warm * inner))))
+  times = []
+  for _ in range(n):
+    t = time.perf_counter()
+    for _ in range(inner):
+      out = fn()
+    _block(out)
+    times.append((time.perf_counter() - t) / inner)
+  return statistics.median(times), n
+
+
+def compile_timed(fn: Callable, *args: Any) -> tuple[Any, float]:
+  """Ahead-of-time compile (so compile time is measured alone); returns (executable, seconds)."""
+  import jax
+
+  t = time.perf_counter()
+  exe = jax.jit(fn).lower(*args).compile()
+  return exe, time.perf_counter() - t
+
+
+def _memory_fits(exe: Any) -> bool:
+  """False when the executable's own estimate exceeds the device's (or host's) free memory."""
+  import jax
+
+  try:
+    mem = exe.memory_analysis()
+    need = mem.temp_size_in_bytes + mem.argument_size_in_bytes + mem.output_size_in_bytes
+  except Exception:  # not every backend reports it
+    return True
+  dev = jax.devices()[0]
+  if dev.platform == "cpu":
+    try:
+      with open("/proc/meminfo") as f:
+        info = {ln.split(":")[0]: int(ln.split()[1]) * 1024 for ln in f}
+      return need < 0.8 * info["MemAvailable"]
+    except (OSError, KeyError, ValueError):
+      return True
+  stats = dev.memory_stats() or {}
+  limit = stats.get("bytes_limit")
+  return limit is None or need < 0.9 * (limit - stats.get("bytes_in_use", 0))
+
+
+class OutOfMemory(RuntimeError):
+  pass
+
+
+def _is_oom(e: BaseException) -> bool:
+  return isinstance(e, MemoryError | OutOfMemory) or "RESOURCE_EXHAUSTED" in str(e)
+
+
+# ---- emitter guard --------------------------------------------------------------------------
+def hinge_chain_xml(depth: int = 8) -> str:
+  body = ""
+  for i in reversed(range(depth)):
+    body = (
+      f'<body name="b{i}" pos="0 0 0.1"><joint name="j{i}" type="hinge" axis="{i % 2} 1 0"/>'
+      f'<geom type="capsule" size="0.02" fromto="0 0 0 0 0 0.1" mass="0.1"/>{body}</body>'
+    )
+  return f"<mujoco><worldbody>{body}</worldbody></mujoco>"
+
+
+def emitter_guard(depth: int = 8, calls: int = 20) -> dict[str, float]:
+  """ms per call of jitted ``mjx.kinematics`` on a ``depth``-deep hinge chain, and compile s."""
+  import jax
+  import mujoco
+  import numpy as np
+  from mujoco import mjx
+
+  m = mujoco.MjModel.from_xml_string(hinge_chain_xml(depth))
+  mx = mjx.put_model(m)
+  d = mjx.make_data(mx).replace(qpos=jax.numpy.asarray(np.linspace(0.1, 0.8, m.nq), "float32"))
+  exe, compile_s = compile_timed(lambda d: mjx.kinematics(mx, d), d)
+  _block(exe(d))
+  times = []
+  for _ in range(calls):
+    t = time.perf_counter()
+    _block(exe(d))
+    times.append(time.perf_counter() - t)
+    if times[-1] > 2.0:  # broken: ~1 s a call (depth 8); no need to sit through all of them
+      break
+  return {"kinematics_ms": 1e3 * statistics.median(times), "compile_s": compile_s}
+
+
+# ---- MJX measurements -----------------------------------------------------------------------
+def _tile(tree: Any, n: int) -> Any:
+  import jax
+  import jax.numpy as jnp
+
+  def f(x):
+    idx = jnp.arange(n) % x.shape[0]
+    return x[idx]
+
+  return jax.tree.map(f, tree)
+
+
+def _gravity_comp_ctrl(env, qpos) -> Any:
+  """Constant arm torques that hold the reset pose (qfrc_bias at rest), fingers open."""
+  import mujoco
+  import numpy as np
+
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(qpos, np.float64)
+  mujoco.mj_forward(m, d)
+  ctrl = np.zeros(m.nu)
+  ctrl[env._arm_act] = d.qfrc_bias[env._arm_dof]
+  if env._finger_act.size:
+    ctrl[env._finger_act] = m.actuator_ctrlrange[env._finger_act, 1]
+  return ctrl
+
+
+def bench_mjx(env, states, n: int, args, backend_env=None) -> dict[str, Any]:
+  """Control steps/s and primitive calls/s of (a batch of ``n``) ``env``."""
+  import jax
+
+  e = backend_env or env
+  key = jax.random.PRNGKey(args.seed + 1)
+  a_dim = env.action_size
+
+  def control_scan(s, k):
+    def body(s, k):
+      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
+      return jax.vmap(e.control_step)(s, a), None
+
+    s, _ = jax.lax.scan(body, s, jax.random.split(k, args.steps))
+    return s
+
+  row: dict[str, Any] = {"compile_detail_s": {}}
+  exe, row["compile_detail_s"]["control_scan"] = compile_timed(control_scan, states, key)
+  if not _memory_fits(exe):
+    raise OutOfMemory(f"control scan with {n} envs does not fit in memory")
+  sec, reps = time_call(lambda: exe(states, key), args.repeats, args.budget_s)
+  row["control_steps_per_s"] = n * args.steps / sec
+  row["physics_steps_per_s"] = row["control_steps_per_s"] * env.n_substeps
+  row["control_repeats"] = reps
+
+  row["primitive_calls_per_s"] = None
+  if not args.no_primitive:
+
+    def primitive(s, k):
+      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
+      return jax.vmap(e.step)(s, a)
+
+    exe, row["compile_detail_s"]["primitive"] = compile_timed(primitive, states, key)
+    sec, reps = time_call(lambda: exe(states, key), args.repeats, args.budget_s)
+    row["primitive_calls_per_s"] = n / sec
+    row["primitive_repeats"] = reps
+    row["control_steps_per_primitive_call"] = env._max_calls  # lock-step masked scan
+  row["compile_s"] = sum(row["compile_detail_s"].values())
+  return row
+
+
+def bench_mjx_raw(env, states, n: int, args) -> dict[str, Any]:
+  """Plain ``mjx.step`` (no controller), same model, states and physics step count."""
+  import jax
+  import jax.numpy as jnp
+  from mujoco import mjx
+
+  m = env.mjx_model
+  nstep = args.steps * env.n_substeps
+  ctrl = jnp.asarray(_gravity_comp_ctrl(env, states.data.qpos[0]), jnp.float32)
+  data = states.data.replace(ctrl=jnp.broadcast_to(ctrl, states.data.ctrl.shape))
+
+  def raw(d):
+    def body(d, _):
+      return jax.vmap(mjx.step, in_axes=(None, 0))(m, d), None
+
+    d, _ = jax.lax.scan(body, d, None, length=nstep)
+    return d
+
+  exe, compile_s = compile_timed(raw, data)
+  sec, reps = time_call(lambda: exe(data), args.repeats, args.budget_s)
+  return {"physics_steps_per_s": n * nstep / sec, "compile_s": compile_s, "repeats": reps}
+
+
+# ---- MuJoCo C baselines ---------------------------------------------------------------------
+def _c_initial_states(env, states, n: int) -> Any:
+  import mujoco
+  import numpy as np
+
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+  qpos, qvel = np.asarray(states.data.qpos, np.float64), np.asarray(states.data.qvel, np.float64)
+  out = np.zeros((n, mujoco.mj_stateSize(m, spec)))
+  for i in range(n):
+    d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
+    mujoco.mj_forward(m, d)
+    mujoco.mj_getState(m, d, out[i], spec)
+  return out
+
+
+def bench_c_step(env, states, args) -> dict[str, Any]:
+  """One env, one thread: ``mj_step`` loop of ``steps x n_substeps`` steps from a reset state."""
+  import mujoco
+  import numpy as np
+
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+  init = _c_initial_states(env, states, 1)[0]
+  ctrl = _gravity_comp_ctrl(env, np.asarray(states.data.qpos[0]))
+  nstep = args.steps * env.n_substeps
+
+  def run():
+    mujoco.mj_setState(m, d, init, spec)
+    d.ctrl[:] = ctrl
+    for _ in range(nstep):
+      mujoco.mj_step(m, d)
+
+  sec, reps = time_call(run, args.repeats, args.budget_s)
+  return {"physics_steps_per_s": nstep / sec, "repeats": reps, "nthread": 1}
+
+
+def bench_c_rollout(env, states, n: int, args) -> dict[str, Any]:
+  """``mujoco.rollout`` of the batch with every CPU thread, open loop (gravity compensation)."""
+  import mujoco
+  import numpy as np
+  from mujoco import rollout
+
+  m = env.mj_model
+  nthread = os.cpu_count() or 1
+  nstep = args.steps * env.n_substeps
+  init = _c_initial_states(env, states, n)
+  control = np.broadcast_to(
+    _gravity_comp_ctrl(env, np.asarray(states.data.qpos[0])), (n, nstep, m.nu)
+  )
+  control = np.ascontiguousarray(control)
+  datas = [mujoco.MjData(m) for _ in range(nthread)]
+  state_out = np.zeros((n, nstep, init.shape[1]))
+  with rollout.Rollout(nthread=nthread) as r:
+
+    def run():
+      r.rollout(m, datas, init, control, nstep=nstep, state=state_out)
+
+    sec, reps = time_call(run, args.repeats, args.budget_s)
+  return {
+    "physics_steps_per_s": n * nstep / sec,
+    "repeats": reps,
+    "nthread": nthread,
+  }
+
+
+# ---- driver ---------------------------------------------------------------------------------
+def _row(task: str, backend: str, n: int, **figures: Any) -> dict[str, Any]:
+  row = {
+    "task": task,
+    "backend": backend,
+    "num_envs": n,
+    "physics_steps_per_s": None,
+    "control_steps_per_s": None,
+    "primitive_calls_per_s": None,
+  }
+  row.update(figures)
+  return row
+
+
+def _fmt(x: float | None) -> str:
+  if x is None:
+    return "-"
+  if x >= 100:
+    return f"{x:,.0f}"
+  return f"{x:.3g}"
+
+
+def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
+  """One line per (task, num_envs): MJX figures, raw MJX, MuJoCo C, and the ratios."""
+  by_key: dict[tuple[str, int], dict[str, dict]] = {}
+  c_step: dict[str, dict] = {}
+  for r in rows:
+    if r["backend"] == "mujoco-c":
+      c_step[r["task"]] = r
+    elif r["task"] != "hinge-chain-8":
+      by_key.setdefault((r["task"], r["num_envs"]), {})[r["backend"]] = r
+  head = (
+    "task", "envs", "MJX ctrl/s", "MJX phys/s", "prim/s", "raw mjx/s", "ctrl cost",
+    "C-cb phys/s", "C mj_step/s", "C rollout/s", "MJX/mj_step", "MJX/rollout", "compile s",
+  )  # fmt: skip
+  lines = [head]
+  for (task, n), b in sorted(by_key.items()):
+    mjx_r, raw, ro, cb = (
+      b.get("mjx", {}),
+      b.get("mjx-raw", {}),
+      b.get("mujoco-c-rollout", {}),
+      b.get("c", {}),
+    )
+    phys = mjx_r.get("physics_steps_per_s")
+    raw_p = raw.get("physics_steps_per_s")
+    cs = c_step.get(task, {}).get("physics_steps_per_s")
+    rop = ro.get("physics_steps_per_s")
+    comp = mjx_r.get("compile_s")
+    lines.append(
+      (
+        task,
+        str(n),
+        _fmt(mjx_r.get("control_steps_per_s")),
+        _fmt(phys),
+        _fmt(mjx_r.get("primitive_calls_per_s")),
+        _fmt(raw_p),
+        f"{raw_p / phys:.2f}x" if phys and raw_p else "-",
+        _fmt(cb.get("physics_steps_per_s")),
+        _fmt(cs),
+        _fmt(rop),
+        f"{phys / cs:.3f}" if phys and cs else "-",
+        f"{phys / rop:.3f}" if phys and rop else "-",
+        f"{comp:.0f}" if comp else "-",
+      )
+    )
+  widths = [max(len(line[i]) for line in lines) for i in range(len(head))]
+  for i, line in enumerate(lines):
+    print("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True)), file=file)
+    if i == 0:
+      print("  ".join("-" * w for w in widths), file=file)
+  print(
+    "ctrl cost = raw mjx.step steps/s / MJX physics steps/s under the controller; "
+    "MJX/mj_step, MJX/rollout = MJX physics steps/s (controller on) / MuJoCo C raw physics "
+    "(one thread; all threads, same batch)",
+    file=file,
+  )
+
+
+def _batch_sizes(args) -> list[int]:
+  import jax
+
+  if not args.all:
+    return [int(x) for x in str(args.num_envs).split(",") if x.strip()]
+  cap = args.max_envs
+  if cap is None:
+    cap = CPU_MAX_ENVS if jax.devices()[0].platform == "cpu" else ALL_BATCH_SIZES[-1]
+  return [n for n in ALL_BATCH_SIZES if n <= cap]
+
+
+def run(args: argparse.Namespace) -> int:
+  import jax
+  from tqdm import tqdm
+
+  import envs_mjx
+
+  tasks = envs_mjx.names() if args.all else [args.task]
+  sizes = _batch_sizes(args)
+  device = device_description()
+  print(f"device: {device}")
+  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+  rows: list[dict[str, Any]] = []
+
+  guard = emitter_guard()
+  slow = guard["kinematics_ms"] > GUARD_SLOW_MS
+  print(
+    f"emitter guard: jitted kinematics of an 8-deep hinge chain {guard['kinematics_ms']:.2f} ms "
+    f"(expected ~1 ms on CPU; compile {guard['compile_s']:.1f} s)"
+  )
+  if slow and jax.devices()[0].platform == "cpu":
+    msg = (
+      "\n" + "!" * 96 + "\n"
+      f"!!! XLA:CPU EMITTER GUARD FAILED: {guard['kinematics_ms']:.0f} ms for an 8-deep chain "
+      f"(> {GUARD_SLOW_MS:.0f} ms).\n"
+      "!!! MJX on CPU is ~100-1000x slower than it should be. The flag "
+      f"{_xla_flags.CPU_FUSION_FLAG}\n"
+      "!!! is missing (IMPJAX_KEEP_XLA_FLAGS=1? jax imported before impjax?) or no longer "
+      "honoured by this jaxlib.\n!!! See /work/shared/reference/mjx_cpu.md and "
+      "docs/benchmarks.md.\n" + "!" * 96
+    )
+    print(msg, file=sys.stderr)
+    warnings.warn("XLA:CPU emitter guard failed: MJX on CPU is very slow", stacklevel=1)
+  rows.append(_row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard))
+
+  backends = ["mjx", "c"] if args.backend == "all" else [args.backend]
+  configs = [(t, n) for t in tasks for n in sizes]
+  bar = tqdm(configs, desc="bench", unit="cfg", file=sys.stderr)
+  oom_from: dict[str, int] = {}
+  envs: dict[str, tuple] = {}
+  for task, n in bar:
+    if task in oom_from and n >= oom_from[task]:
+      continue
+    bar.set_postfix_str(f"{task} x{n}")
+    if task not in envs:
+      env = envs_mjx.make(task)
+      reset = jax.jit(jax.vmap(env.reset))
+      t = time.perf_counter()
+      base = _block(reset(jax.random.split(jax.random.PRNGKey(args.seed), NUM_DISTINCT_RESETS)))
+      reset_s = time.perf_counter() - t
+      envs[task] = (env, base, reset_s)
+      if not args.no_c:
+        r = bench_c_step(env, _tile(base, 1), args)
+        rows.append(_row(task, "mujoco-c", 1, **r))
+    env, base, reset_s = envs[task]
+    states = _tile(base, n)
+    try:
+      for backend in backends:
+        bar.set_postfix_str(f"{task} x{n}: {backend} control/primitive")
+        if backend == "mjx":
+          r = bench_mjx(env, states, n, args)
+          r["reset_compile_s"] = reset_s
+        else:
+          from impjax import backend_c
+
+          r = bench_mjx(env, states, n, args, backend_env=backend_c.CBackendEnv(env))
+        rows.append(_row(task, backend, n, n_substeps=env.n_substeps, steps=args.steps, **r))
+      bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
+      rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
+      if not args.no_c:
+        bar.set_postfix_str(f"{task} x{n}: mujoco.rollout")
+        rows.append(_row(task, "mujoco-c-rollout", n, **bench_c_rollout(env, states, n, args)))
+    except Exception as e:  # out of memory: record, and skip larger batches of this task
+      if not _is_oom(e):
+        raise
+      oom_from[task] = n
+      tqdm.write(f"{task} x{n}: out of memory ({str(e).splitlines()[0][:120]}); skipping larger")
+      rows.append(_row(task, "mjx", n, error="out of memory"))
+  bar.close()
+
+  # Ratios inside the MJX rows, for JSON readers.
+  c_step = {r["task"]: r["physics_steps_per_s"] for r in rows if r["backend"] == "mujoco-c"}
+  lookup = {(r["task"], r["backend"], r["num_envs"]): r for r in rows}
+  for r in rows:
+    if r["backend"] in ("mjx", "c") and r.get("physics_steps_per_s"):
+      ro = lookup.get((r["task"], "mujoco-c-rollout", r["num_envs"]))
+      raw = lookup.get((r["task"], "mjx-raw", r["num_envs"]))
+      if r["task"] in c_step:
+        r["ratio_vs_c_mj_step"] = r["physics_steps_per_s"] / c_step[r["task"]]
+      if ro:
+        r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
+      if raw:
+        r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
+
+  print()
+  print_table(rows)
+  if args.json is not None:
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"device": device, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {args.json}")
+  return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="impjax bench", description=__doc__.splitlines()[0])
+  add_arguments(parser)
+  return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+  sys.exit(main())
