@@ -17,6 +17,7 @@ import shutil
 from typing import Any
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 KEEP = 2
@@ -41,7 +42,7 @@ def save_tree(run_dir: str, kind: str, step: int, tree: Any, keep: int = KEEP) -
   if os.path.exists(path):
     shutil.rmtree(path)
   checkpointer = ocp.StandardCheckpointer()
-  checkpointer.save(path, jax.device_get(tree))
+  checkpointer.save(path, _fill_empty(jax.device_get(tree)))
   checkpointer.wait_until_finished()
   for old in _steps(folder)[:-keep]:
     shutil.rmtree(os.path.join(folder, str(old)), ignore_errors=True)
@@ -51,8 +52,18 @@ def save_tree(run_dir: str, kind: str, step: int, tree: Any, keep: int = KEEP) -
 def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
   """Restores the tree saved at ``step`` with the structure, shapes and dtypes of ``like``."""
   path = os.path.abspath(os.path.join(run_dir, kind, str(step)))
-  target = jax.tree.map(ocp.utils.to_shape_dtype_struct, jax.device_get(like))
-  return ocp.StandardCheckpointer().restore(path, target)
+  like = jax.device_get(like)
+  target = jax.tree.map(ocp.utils.to_shape_dtype_struct, _fill_empty(like))
+  restored = ocp.StandardCheckpointer().restore(path, target)
+  # Zero-size leaves (e.g. MJX's empty actuator-activation arrays) were stored as placeholders.
+  return jax.tree.map(lambda r, x: r if np.size(x) else np.asarray(x), restored, like)
+
+
+def _fill_empty(tree: Any) -> Any:
+  """Orbax refuses zero-size arrays: store a one-element placeholder of the same dtype."""
+  return jax.tree.map(
+    lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree
+  )
 
 
 def write_config(run_dir: str, config: dict) -> None:
