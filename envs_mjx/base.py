@@ -120,6 +120,9 @@ class PandaPrimitiveEnv:
   # Geoms whose contact with the robot counts as interaction force (task sets them).
   force_geom_names: tuple[str, ...] = ("table_top",)
   robot_geom_names: tuple[str, ...] = ("hand_capsule", "left_pad", "right_pad")
+  # Per-env settings in ``info`` (the adaptive gains, reset from the config): trainers may set
+  # them after reset (e.g. a beta/gamma sweep) and their auto-resets keep them.
+  persistent_info_keys: tuple[str, ...] = ("beta", "gamma")
 
   def __init__(self, config: TaskConfig):
     self.config = config
@@ -284,7 +287,8 @@ class PandaPrimitiveEnv:
     qpos = qpos.at[self._finger_qpos].set(FINGER_OPEN)
     qpos, task_info = self._reset_task(k_task, qpos, table_z)
 
-    info: dict[str, Any] = {"table_dz": table_dz, "table_friction": table_friction}
+    # Task info goes in before the model is built, so tasks can randomise the model from it.
+    info: dict[str, Any] = {"table_dz": table_dz, "table_friction": table_friction, **task_info}
     m = self.randomized_model(info)
     data = mjx.make_data(m)
     ctrl = jnp.zeros(self._mj_model.nu).at[self._finger_act].set(FINGER_OPEN)
@@ -310,7 +314,8 @@ class PandaPrimitiveEnv:
       energy=jnp.zeros(()),
       prim_max_force=jnp.zeros(()),
       last_reward=jnp.zeros(()),
-      **task_info,
+      beta=jnp.asarray(cfg.controller.beta, jnp.float32),
+      gamma=jnp.asarray(cfg.controller.gamma, jnp.float32),
     )
     metrics = {
       "success": jnp.zeros(()),
@@ -460,8 +465,8 @@ class PandaPrimitiveEnv:
         info["stiffness"],
         error,
         energy,
-        beta=ctrl_cfg.beta,
-        gamma=ctrl_cfg.gamma,
+        beta=info["beta"],
+        gamma=info["gamma"],
         dt=cfg.control_dt,
         k_min=ctrl_cfg.k_min,
         k_max=ctrl_cfg.k_max,
