@@ -54,6 +54,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     help="SAC config override (repeatable), e.g. --sac batch_size=1024",
   )
   p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
+  p.add_argument(
+    "--distributed",
+    action="store_true",
+    help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
+    "JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
+  )
 
 
 def _parse_kv(items: list[str], what: str) -> dict:
@@ -113,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
       env_overrides=env_overrides,
       sac_overrides=sac_overrides,
     )
+  if args.distributed:
+    import jax
+
+    jax.distributed.initialize()
   try:
     return _train(run_cfg, out, resume=args.resume, progress=not args.no_progress)
   except ValueError as e:
