@@ -4,11 +4,15 @@ The batch advances one low-level control step at a time, so an env whose primiti
 takes its next decision at once instead of idling while others finish theirs. A transition
 (obs at the decision, action taken, primitive reward, obs after it) is emitted for the envs
 whose primitive finished and whose transition is valid; the caller inserts it masked.
+
+Info keys an env lists in `persistent_info_keys` (or the caller passes as `keep_info`) describe
+the env rather than the episode (e.g. the adaptive gains `beta`, `gamma`): `set_info` writes them
+after reset and auto-resets keep them, so one batch can hold envs with different settings.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import flax.struct
@@ -44,6 +48,26 @@ def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
   return jax.tree.map(sel, on_true, on_false)
 
 
+def persistent_keys(env: PrimitiveEnv, keep_info: Sequence[str] = ()) -> tuple[str, ...]:
+  """The env's `persistent_info_keys` plus `keep_info`, in order, without repeats."""
+  return tuple(dict.fromkeys((*getattr(env, "persistent_info_keys", ()), *keep_info)))
+
+
+def set_info(env_state: Any, values: Mapping[str, Any]) -> Any:
+  """`env_state` (a batch) with `info[k]` set to `values[k]` for every env.
+
+  Each value is broadcast to the batch and cast to the dtype the env uses for that key, so the
+  state's structure, shapes and dtypes do not change (an unknown key raises `KeyError`).
+  """
+  if not values:
+    return env_state
+  info = dict(env_state.info)
+  for k, v in values.items():
+    old = info[k]
+    info[k] = jnp.broadcast_to(jnp.asarray(v, old.dtype), old.shape)
+  return env_state.replace(info=info)
+
+
 def init_rollout(env: PrimitiveEnv, keys: jax.Array) -> RolloutState:
   """Resets one env per key."""
   env_state = jax.vmap(env.reset)(keys)
@@ -64,12 +88,15 @@ def control_step(
   key: jax.Array,
   *,
   terminals_all_false: bool = True,
+  keep_info: Sequence[str] = (),
 ) -> tuple[RolloutState, Transition, jax.Array, dict[str, jax.Array]]:
   """One control step for the whole batch; returns (rollout, transitions, mask, stats).
 
   `mask` marks the rows of `transitions` that may be stored. Envs whose episode ended are
-  reset with a fresh `env.reset` (freshly randomised; computed only if any env is done).
+  reset with a fresh `env.reset` (freshly randomised; computed only if any env is done), keeping
+  their `persistent_keys(env, keep_info)` info entries.
   """
+  keep = persistent_keys(env, keep_info)
   key_policy, key_reset = jax.random.split(key)
   state = rollout.env_state
   n = rollout.decision_obs.shape[0]
@@ -114,6 +141,8 @@ def control_step(
 
   def reset_done(s):
     fresh = jax.vmap(env.reset)(jax.random.split(key_reset, n))
+    if keep:
+      fresh = fresh.replace(info={**fresh.info, **{k: s.info[k] for k in keep}})
     return _select(done, fresh, s)
 
   next_env_state = jax.lax.cond(jnp.any(done), reset_done, lambda s: s, nstate)
@@ -137,6 +166,7 @@ class _EvalCarry:
   max_contact_force: jax.Array
   sequence: jax.Array  # [N, T] primitive ids, -1 padded
   stiffness_sum: jax.Array  # [N, A] summed over the episode's control steps (zeros if none)
+  running: jax.Array  # [N] index of the primitive running (latched at its decision)
 
 
 def make_evaluator(
@@ -146,22 +176,29 @@ def make_evaluator(
   num_envs: int,
   num_control_steps: int,
   deterministic: bool = True,
-) -> Callable[[Params, jax.Array], dict[str, jax.Array]]:
-  """Jitted `evaluate(policy_params, key) -> per-env arrays` of each env's first episode.
+  record_trace: bool = False,
+) -> Callable[..., dict[str, jax.Array]]:
+  """Jitted `evaluate(policy_params, key, info=None) -> per-env arrays` of each first episode.
 
   Runs `num_control_steps` control steps from fresh resets (choose the horizon plus the
-  longest primitive). Returns `success`, `episode_return`, `episode_length`,
-  `primitive_calls`, `max_contact_force`, `finished` (episode ended in the window),
-  `primitive_sequence` `[N, num_control_steps]` (-1 padded) and `mean_stiffness` `[N, A]`
-  (the env's `info["stiffness"]` averaged over the episode; zeros if it has none), all for the
-  first episode.
+  longest primitive); `info` (optional `{key: value}`) is written into every env's info after
+  reset (`set_info`, e.g. the adaptive gains). Returns `success`, `episode_return`,
+  `episode_length`, `primitive_calls`, `max_contact_force`, `finished` (episode ended in the
+  window), `primitive_sequence` `[N, num_control_steps]` (-1 padded) and `mean_stiffness`
+  `[N, A]` (the env's `info["stiffness"]` averaged over the episode; zeros if it has none), all
+  for the first episode. With `record_trace`, also per control step `stiffness_trace`
+  `[N, T, A]` (after the step) and `primitive_trace` `[N, T]` (the running primitive's index
+  into the policy's primitives; -1 once the first episode is over).
   """
   policy = networks_lib.make_inference_fn(networks)
   k = env.num_primitives
 
-  def evaluate(policy_params: Params, key: jax.Array) -> dict[str, jax.Array]:
+  def evaluate(
+    policy_params: Params, key: jax.Array, info: Mapping[str, Any] | None = None
+  ) -> dict[str, jax.Array]:
     key_reset, key_roll = jax.random.split(key)
     state = jax.vmap(env.reset)(jax.random.split(key_reset, num_envs))
+    state = set_info(state, info or {})
     carry = _EvalCarry(
       env_state=state,
       active=jnp.ones((num_envs,), bool),
@@ -174,6 +211,7 @@ def make_evaluator(
       stiffness_sum=jnp.zeros(
         (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
       ),
+      running=jnp.zeros((num_envs,), jnp.int32),
     )
 
     def body(c: _EvalCarry, step_key):
@@ -181,6 +219,7 @@ def make_evaluator(
       action = policy(policy_params, s.obs, step_key, deterministic)
       needs = s.info["needs_action"].astype(bool) & c.active
       primitive = jnp.argmax(action[:, :k], axis=-1).astype(jnp.int32)
+      running = jnp.where(needs, primitive, c.running)
       rows = jnp.arange(num_envs)
       sequence = c.sequence.at[rows, jnp.where(needs, c.calls, num_control_steps)].set(
         primitive, mode="drop"
@@ -188,7 +227,7 @@ def make_evaluator(
       ns = jax.vmap(env.control_step)(s, action)
       finished = ns.info["primitive_done"].astype(bool) & c.active
       done = finished & (ns.done > 0.5)
-      c = _EvalCarry(
+      new = _EvalCarry(
         env_state=ns,
         active=c.active & ~done,
         episode_return=c.episode_return + jnp.where(finished, ns.reward, 0.0),
@@ -199,11 +238,26 @@ def make_evaluator(
         sequence=sequence,
         stiffness_sum=c.stiffness_sum
         + jnp.where(c.active[:, None], ns.info.get("stiffness", c.stiffness_sum), 0.0),
+        running=running,
       )
-      return c, None
+      if not record_trace:
+        return new, None
+      k_now = ns.info["stiffness"] if "stiffness" in ns.info else jnp.zeros_like(c.stiffness_sum)
+      trace = (
+        jnp.where(c.active[:, None], k_now, 0.0),
+        jnp.where(c.active, running, -1),
+      )
+      return new, trace
 
-    carry, _ = jax.lax.scan(body, carry, jax.random.split(key_roll, num_control_steps))
+    carry, trace = jax.lax.scan(body, carry, jax.random.split(key_roll, num_control_steps))
+    extra = {}
+    if record_trace:
+      extra = {
+        "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
+        "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
+      }
     return {
+      **extra,
       "success": carry.success,
       "episode_return": carry.episode_return,
       "episode_length": carry.length,
@@ -233,5 +287,6 @@ def summarize_eval(result: dict[str, Any], prefix: str = "eval/") -> dict[str, f
     f"{prefix}max_contact_force_success_std": float(force[success].std())
     if success.any()
     else float("nan"),
+    f"{prefix}max_contact_force_mean": float(force.mean()),
     f"{prefix}finished_fraction": float(np.mean(r["finished"])),
   }

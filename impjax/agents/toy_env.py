@@ -6,6 +6,11 @@ reward 1 (when it finishes). The observation is two per-episode random features 
 episode-time fraction, so the optimum is state independent. Horizon accounting as MAPLE's: a
 primitive that ends past `horizon` control steps ends the episode and its transition is
 marked invalid (dropped).
+
+`info["beta"]` and `info["gamma"]` are per-env gains, the toy analogue of the adaptive
+controller's (reset from the fields; declared persistent, so auto-resets keep values set after
+reset): the rewarded band is `tolerance * (1 + beta)` wide and a hit pays
+`1 - gamma |theta_0 - target_param|`. The defaults (0, 0) leave the reward as described above.
 """
 
 from __future__ import annotations
@@ -38,6 +43,10 @@ class ToyPrimitiveEnv:
   tolerance: float = 0.15
   horizon: int = 12
   observation_size: int = 3
+  beta: float = 0.0
+  gamma: float = 0.0
+  # Info keys that describe the env rather than the episode: the rollout's auto-reset keeps them.
+  persistent_info_keys = ("beta", "gamma")
 
   def __post_init__(self):
     if len(self.durations) != self.num_primitives:
@@ -64,6 +73,8 @@ class ToyPrimitiveEnv:
       "needs_action": jnp.array(True),
       "primitive_done": jnp.array(False),
       "transition_valid": jnp.array(True),
+      "beta": jnp.asarray(self.beta, jnp.float32),
+      "gamma": jnp.asarray(self.gamma, jnp.float32),
     }
     metrics = {"success": jnp.zeros(()), "max_contact_force": jnp.zeros(())}
     return State(data, self._obs(features, t), jnp.zeros(()), jnp.zeros(()), metrics, info)
@@ -78,17 +89,19 @@ class ToyPrimitiveEnv:
     remaining = jnp.where(needs, durations[primitive], d["remaining"]) - 1
     t = d["t"] + 1
     finished = remaining <= 0
-    hit = (primitive == self.rewarded_primitive) & (
-      jnp.abs(theta[0] - self.target_param) < self.tolerance
-    )
-    reward = jnp.where(finished & hit, 1.0, 0.0)
+    beta, gamma = state.info["beta"], state.info["gamma"]
+    miss = jnp.abs(theta[0] - self.target_param)
+    hit = (primitive == self.rewarded_primitive) & (miss < self.tolerance * (1.0 + beta))
+    reward = jnp.where(finished & hit, 1.0 - gamma * miss, 0.0)
     done = finished & (t >= self.horizon)
-    success = jnp.maximum(state.metrics["success"], reward)
+    success = jnp.maximum(state.metrics["success"], jnp.where(finished & hit, 1.0, 0.0))
     data = {**d, "t": t, "primitive": primitive, "theta": theta, "remaining": remaining}
     info = {
       "needs_action": finished,
       "primitive_done": finished,
       "transition_valid": t <= self.horizon,
+      "beta": beta,
+      "gamma": gamma,
     }
     metrics = {**state.metrics, "success": success}
     return State(

@@ -10,6 +10,12 @@ Multi-host: call `jax.distributed.initialize()` first. `num_envs`, `batch_size` 
 drives its local devices and `pmean` runs across processes. Every process must call `train`
 with the same arguments and seed (the learner is initialised identically everywhere; env
 randomness is folded with the global device index).
+
+Replicas: `train(..., replica_info={"beta": [G], ...}, replica_seeds=[G])` trains G independent
+agents at once on the same devices (a `vmap` over a leading replica axis inside the `pmap`):
+each replica has its own learner, optimisers, replay, envs and rng, and its envs' `info[k]`
+set to `replica_info[k][g]` (kept through auto-resets). Used for beta/gamma sweeps and for
+several seeds at once; without these arguments nothing changes.
 """
 
 from __future__ import annotations
@@ -17,13 +23,13 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import flax.struct
 import jax
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from impjax.agents import acting, replay
@@ -258,6 +264,47 @@ def _unreplicate(tree: Any) -> Any:
   return jax.tree.map(lambda x: x[0], tree)
 
 
+def _replica_setup(
+  env: PrimitiveEnv,
+  seed: int,
+  replica_info: Mapping[str, Any] | None,
+  replica_seeds: Sequence[int] | None,
+) -> tuple[int | None, list[int], dict[str, np.ndarray]]:
+  """(G or None, one seed per replica, info values with a leading G axis), validated."""
+  if replica_info is None and replica_seeds is None:
+    return None, [seed], {}
+  info = {k: np.asarray(v) for k, v in (replica_info or {}).items()}
+  sizes = {len(replica_seeds)} if replica_seeds is not None else set()
+  for k, v in info.items():
+    if v.ndim == 0:
+      raise ValueError(f"replica_info[{k!r}] needs a leading replica axis, got a scalar")
+    sizes.add(v.shape[0])
+  if len(sizes) != 1:
+    raise ValueError(f"replica_info and replica_seeds disagree on the replica count: {sizes}")
+  (count,) = sizes
+  if count < 1:
+    raise ValueError("need at least one replica")
+  if info:
+    like = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).info
+    for k, v in info.items():
+      if k not in like:
+        raise ValueError(f"replica_info key {k!r} is not in the env's info; it has {sorted(like)}")
+      if v.shape[1:] != tuple(like[k].shape):
+        raise ValueError(
+          f"replica_info[{k!r}] has shape {v.shape}; expected ({count},) + {like[k].shape}"
+        )
+      info[k] = v.astype(like[k].dtype)
+  seeds = list(replica_seeds) if replica_seeds is not None else [seed] * count
+  return count, [int(s) for s in seeds], info
+
+
+def _host_metrics(m: Metrics, replicated: bool) -> dict[str, Any]:
+  """Device metrics -> host floats (single run) or float64 arrays over replicas."""
+  if replicated:
+    return {k: np.asarray(v, np.float64) for k, v in m.items()}
+  return {k: float(v) for k, v in m.items()}
+
+
 def train(
   env: PrimitiveEnv,
   config: SACConfig | None = None,
@@ -276,6 +323,8 @@ def train(
   restore_state_fn: Callable[[Any], tuple[Any, int]] | None = None,
   max_devices_per_host: int | None = None,
   stop_on_nonfinite: bool = True,
+  replica_info: Mapping[str, Any] | None = None,
+  replica_seeds: Sequence[int] | None = None,
 ) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
   """Trains hybrid SAC on `env`; returns `(make_policy, params, metrics)` (Brax style).
 
@@ -293,6 +342,18 @@ def train(
 
   `config` defaults to the `fast` preset. `make_policy(params, deterministic=False)` gives
   `policy(obs, key) -> (action, extras)`.
+
+  Replicas (G independent runs at once on the same devices): `replica_info={key: [G, ...]}`
+  sets `info[key]` of replica g's envs to `replica_info[key][g]` after every reset (the key
+  must exist in the env's reset info, with that per-env shape); `replica_seeds` (G ints) gives
+  replica g the run of `train(seed=replica_seeds[g])` (default: every replica uses `seed`).
+  Replica g then matches a single run with those seed and info values, to float tolerance.
+  With replicas, the returned params and the params given to `eval_fn`/`checkpoint_fn` have a
+  leading G axis, and every per-run metric is a float64 array `[G]` (`training/epoch`,
+  `env_steps` (per replica), `epoch_time`, `walltime` stay floats; `training/sps` counts all
+  replicas' env steps). `eval_fn` must accept and return such values (see `make_eval_fn`'s
+  `replica_info`); `restore_params` warm-starts every replica from the same params.
+  `stop_on_nonfinite` stops when any replica's loss is non-finite.
   """
   config = config or get_config()
   if (num_epochs is None) == (num_env_steps is None):
@@ -329,6 +390,10 @@ def train(
   if num_epochs is None:
     num_epochs = max(0, math.ceil((num_env_steps - prefill_env_steps) / env_steps_per_epoch))
 
+  replicas, seeds, rep_info = _replica_setup(env, seed, replica_info, replica_seeds)
+  replicated = replicas is not None
+  keep_info = tuple(rep_info)
+
   networks = make_networks(env, config)
   policy = networks_lib.make_inference_fn(networks)
   sgd_step = make_sgd_step(networks, config, AXIS)
@@ -345,13 +410,15 @@ def train(
     # Replicated key -> a key unique to this device (of all processes).
     return jax.random.fold_in(key, jax.lax.axis_index(AXIS))
 
-  def init_local(key: jax.Array) -> TrainingState:
+  def init_local(key: jax.Array, info: dict[str, jax.Array]) -> TrainingState:
     key_learner, key_env, key_next = jax.random.split(key, 3)
     env_keys = jax.random.split(device_key(key_env), local_envs)
+    rollout = acting.init_rollout(env, env_keys)
+    rollout = rollout.replace(env_state=acting.set_info(rollout.env_state, info))
     return TrainingState(
       learner=init_learner(networks, config, key_learner, restore_params),
       replay=replay.init(local_capacity, row_size),
-      rollout=acting.init_rollout(env, env_keys),
+      rollout=rollout,
       key=key_next,
       epoch=jnp.zeros((), jnp.int32),
     )
@@ -365,6 +432,7 @@ def train(
       ts.rollout,
       device_key(key_step),
       terminals_all_false=config.terminals_all_false,
+      keep_info=keep_info,
     )
     buffer = replay.insert(ts.replay, flatten(transitions), mask)
     return ts.replace(rollout=rollout, replay=buffer, key=key), stats
@@ -396,12 +464,19 @@ def train(
     return ts.replace(epoch=ts.epoch + 1), {**sum_stats(stats), **metrics}
 
   pmap = functools.partial(jax.pmap, axis_name=AXIS, devices=local_devices)
-  init_fn = pmap(init_local)
-  prefill_fn = pmap(prefill, donate_argnums=(0,))
-  epoch_fn = pmap(training_epoch, donate_argnums=(0,))
+  # Replicas: a vmap over the leading replica axis inside the pmap (collectives over 'i' stay
+  # per replica). Each device holds [G, ...] of everything.
+  rep = jax.vmap if replicated else (lambda f: f)
+  init_fn = pmap(rep(init_local))
+  prefill_fn = pmap(rep(prefill), donate_argnums=(0,))
+  epoch_fn = pmap(rep(training_epoch), donate_argnums=(0,))
 
-  key = jax.random.PRNGKey(seed)
-  ts = init_fn(jnp.stack([key] * local_count))
+  if replicated:
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    info0 = {k: jnp.stack([jnp.asarray(v)] * local_count) for k, v in rep_info.items()}
+  else:
+    keys, info0 = jax.random.PRNGKey(seed), {}
+  ts = init_fn(jnp.stack([keys] * local_count), info0)
 
   env_steps = 0
   start = time.time()
@@ -414,37 +489,44 @@ def train(
   elif prefill_steps > 0:
     ts, pstats = prefill_fn(ts)
     env_steps += prefill_env_steps
-    pstats = jax.device_get(_unreplicate(pstats))
-    prefill_metrics["prefill/transitions"] = float(pstats["transitions"])
+    pstats = _host_metrics(jax.device_get(_unreplicate(pstats)), replicated)
+    prefill_metrics["prefill/transitions"] = pstats["transitions"]
   metrics: Metrics = dict(prefill_metrics)
   last_good = _unreplicate(ts.learner).agent_params()
 
   for epoch in range(start_epoch, num_epochs):
     t0 = time.time()
     ts, m = epoch_fn(ts)
-    m = jax.device_get(_unreplicate(m))
+    m = _host_metrics(jax.device_get(_unreplicate(m)), replicated)
     epoch_time = time.time() - t0
     env_steps += env_steps_per_epoch
-    episodes = float(m.pop("episodes"))
-    transitions = float(m.get("transitions", 0.0))
+    episodes = m.pop("episodes")
+    transitions = m.get("transitions", 0.0)
     # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
     # episode returns only arrive when an episode ends.
-    m["primitive_reward"] = float(m.pop("transition_reward")) / max(transitions, 1.0)
-    sums = {k: float(m.pop(k)) for k in list(m) if k.endswith("_sum")}
-    metrics = {**prefill_metrics, **{f"training/{k}": float(v) for k, v in m.items()}}
+    m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
+    sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
+    metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
     metrics["training/episodes"] = episodes
     for k, v in sums.items():
-      metrics[f"training/{k[: -len('_sum')]}"] = v / episodes if episodes else float("nan")
+      if replicated:
+        with np.errstate(invalid="ignore", divide="ignore"):
+          per_episode = np.where(episodes > 0, v / episodes, np.nan)
+      else:
+        per_episode = v / episodes if episodes else float("nan")
+      metrics[f"training/{k[: -len('_sum')]}"] = per_episode
+    if not replicated:
+      metrics["training/primitive_reward"] = float(metrics["training/primitive_reward"])
     metrics.update(
       {
         "training/epoch": epoch + 1,
         "training/env_steps": env_steps,
-        "training/sps": env_steps_per_epoch / epoch_time,
+        "training/sps": (replicas or 1) * env_steps_per_epoch / epoch_time,
         "training/epoch_time": epoch_time,
         "training/walltime": time.time() - start,
       }
     )
-    if metrics["training/nonfinite"] > 0 and stop_on_nonfinite:
+    if np.any(metrics["training/nonfinite"] > 0) and stop_on_nonfinite:
       if progress_fn is not None:
         progress_fn(env_steps, metrics)
       raise NonFiniteLossError(
@@ -501,8 +583,16 @@ def make_eval_fn(
   num_control_steps: int,
   seed: int = 0,
   deterministic: bool = True,
-) -> Callable[[AgentParams, int], dict[str, float]]:
-  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries."""
+  replica_info: Mapping[str, Any] | None = None,
+  num_replicas: int | None = None,
+) -> Callable[[AgentParams, int], dict[str, Any]]:
+  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries.
+
+  For replicated training give the same `replica_info` as `train` (or just `num_replicas`,
+  e.g. for seeds only): params then carry a leading G axis, replica g is evaluated with its
+  envs' `info` set to `replica_info[k][g]` (on the same episodes as every other replica), and
+  every summary is a float64 array `[G]`.
+  """
   evaluator = acting.make_evaluator(
     env,
     make_networks(env, config),
@@ -510,12 +600,28 @@ def make_eval_fn(
     num_control_steps=num_control_steps,
     deterministic=deterministic,
   )
+  if replica_info is None and num_replicas is None:
 
-  def eval_fn(params: AgentParams, epoch: int) -> dict[str, float]:
+    def eval_fn(params: AgentParams, epoch: int) -> dict[str, float]:
+      t0 = time.time()
+      key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+      out = acting.summarize_eval(evaluator(params.policy, key))
+      out["eval/epoch_eval_time"] = time.time() - t0
+      return out
+
+    return eval_fn
+
+  info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
+  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
+
+  def replica_eval_fn(params: AgentParams, epoch: int) -> dict[str, Any]:
     t0 = time.time()
     key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-    out = acting.summarize_eval(evaluator(params.policy, key))
+    results = jax.device_get(batched(params.policy, key, info))
+    count = jax.tree.leaves(params.policy)[0].shape[0]
+    rows = [acting.summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
+    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     out["eval/epoch_eval_time"] = time.time() - t0
     return out
 
-  return eval_fn
+  return replica_eval_fn
