@@ -142,16 +142,17 @@ def sequence_rows(
     for r, seq in enumerate(rows):
       for c, name in enumerate(seq):
         color = primitive_color(name, index.get(name, 0))
-        ax.add_patch(Rectangle((c, -r - 1), 0.95, 0.9, color=color))
+        ax.add_patch(Rectangle((c, -r - 0.95), 1.0, 0.9, facecolor=color, edgecolor="white"))
     ax.set_xlim(0, longest)
     ax.set_ylim(-max(len(rows), 1), 0)
     ax.set_yticks([-r - 0.55 for r in range(len(rows))], [f"run {r + 1}" for r in range(len(rows))])
     ax.set_xlabel("primitive call")
     title = key
-    if scores is not None and key in scores and math.isfinite(scores[key]):
-      title += f"  (f_comp = {scores[key]:.2f})"
+    if scores is not None and key in scores:
+      ok = math.isfinite(scores[key])
+      title += f"  (f_comp = {scores[key]:.2f})" if ok else "  (f_comp n/a: no successful run)"
     if not rows:
-      title += "  (no successful run)"
+      title += "  (no runs)"
     ax.set_title(title, fontsize=10)
   handles = [Patch(color=primitive_color(n, i), label=n) for i, n in enumerate(primitive_names)]
   fig.legend(handles=handles, loc="upper center", ncol=len(handles), frameon=False)
@@ -232,8 +233,10 @@ def stiffness_profiles(
     for i, name in enumerate(p["primitive"]):
       color = primitive_color(name, names.index(name) if name in names else 0)
       ax.axvspan(t[i], t[i] + dt, color=color, alpha=0.25, lw=0)
+    # Each value holds for its whole control step: repeat the last one to close the step.
+    t_edges = np.append(t, t[-1] + dt) if t.size else t
     for a, label in zip(range(min(3, k.shape[1])), ("Kx", "Ky", "Kz"), strict=False):
-      ax.step(t, k[:, a], where="post", label=label)
+      ax.step(t_edges, np.append(k[:, a], k[-1, a]), where="post", label=label)
     ax.set_title(key, fontsize=10)
     ax.set_ylabel("stiffness (1/s²)")
     used = [n for n in names if n in set(p["primitive"])]
@@ -259,17 +262,20 @@ def ablation_panels(
   names = list(convergence)
   colors = [METHOD_COLORS.get(n) for n in names]
   fig, (a0, a1) = plt.subplots(1, 2, figsize=(8.0, 3.0))
-  a0.bar(names, [convergence[n] for n in names], color=colors)
+  x = np.arange(len(names))  # numeric positions: a NaN bar must not drop its category
+  a0.bar(x, [convergence[n] for n in names], color=colors)
   a0.set_ylabel("convergence (env steps)")
   errs = [force_std.get(n, math.nan) for n in names]
   a1.bar(
-    names,
+    x,
     [force_mean.get(n, math.nan) for n in names],
     yerr=[0.0 if not math.isfinite(e) else e for e in errs],
     capsize=3,
     color=colors,
   )
   a1.set_ylabel("max interaction force (N)")
+  for ax in (a0, a1):
+    ax.set_xticks(x, names)
   fig.suptitle(title)
   fig.tight_layout()
   return _save(fig, path)

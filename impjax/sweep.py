@@ -131,9 +131,16 @@ def run(args: argparse.Namespace) -> int:
     sac = sac_config.get_config(args.preset, **sac_overrides)
   except (ValueError, TypeError) as e:
     return _error(str(e))
+  ctrl = env.config.controller
   if args.relative:
-    betas = [b * env.config.controller.beta for b in betas]
-    gammas = [g * env.config.controller.gamma for g in gammas]
+    betas = [b * ctrl.beta for b in betas]
+    gammas = [g * ctrl.gamma for g in gammas]
+  elif max(betas) < 0.01 * ctrl.beta:
+    print(
+      f"impjax sweep: note: beta values are absolute (this task's default is {ctrl.beta:g}, "
+      f"gamma {ctrl.gamma:g}); --relative makes them multiples of the defaults",
+      file=sys.stderr,
+    )
   horizon = env.config.horizon
   t0 = time.time()
 

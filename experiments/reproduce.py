@@ -1,0 +1,670 @@
+"""``impjax reproduce``: train every (task, method) over several seeds; write the paper's
+success table and its figures (forces, compositionality, learning curves, stiffness profiles).
+
+``impjax reproduce --tasks lift,door,wipe,cleanup --methods imp-hrl,maple --seeds 5`` trains
+each (task, method) for seeds ``0..4`` (all seeds at once on one device through `train`'s
+replicas; ``--seed-batch K`` trains K at a time to save memory), then evaluates every final
+policy deterministically on ``--success-episodes`` (20, as the paper) and
+``--force-episodes`` (500) freshly randomised episodes, and records one traced episode (the
+stiffness and running primitive at every control step) of the first seed.
+``impjax reproduce --ablation --task wipe`` runs appendix A (case1..3 vs imp-hrl).
+
+Run folder (``--out``): ``results/<task>-<method>.json`` (everything measured; an existing one
+is reused unless ``--force``), ``params/<task>-<method>/`` (final params, leading seed axis)
+and the report: ``success_table.{md,json}``, ``max_force.{png,json}``,
+``compositionality.{png,json}``, ``learning_curves.{png,json}``, ``stiffness_profiles.png``
+(and ``ablation.{png,md,json}``). ``--report-only`` redraws the report from ``results/``.
+
+Derived numbers all come from :mod:`impjax.metrics`: success mean ± std over seeds; max force
+mean ± std over the successful episodes of all seeds (`max_force_stats`); compositionality per
+seed over its first ``--comp-runs`` (30) successful episodes (`compositionality`; NaN for a seed
+without success), mean ± std over seeds; learning curves: each seed's eval return normalised
+to [0, 1] with the (task, method)'s min and max over all seeds (`normalize_curve`), mean ± std
+over seeds (`mean_std_over_seeds`), convergence time (`convergence_time`) of the mean curve in
+env steps and wall-clock seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+PAPER_TASKS = ("lift", "door", "wipe", "cleanup")
+ABLATION_METHODS = ("case1", "case2", "case3", "imp-hrl")
+ROW_LABELS = {
+  "maple": "MAPLE (Simulation)",
+  "imp-hrl": "Ours (Simulation)",
+  "case1": "Case 1: + adaptive controller",
+  "case2": "Case 2: + affordance coupling",
+  "case3": "Case 3: stiffness action only",
+}
+NOT_RUN = "not run"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+  p.add_argument("--tasks", default=",".join(PAPER_TASKS), help="comma-separated tasks")
+  p.add_argument("--methods", default="imp-hrl,maple", help="comma-separated methods")
+  p.add_argument("--seeds", type=int, default=5, help="number of seeds (0..N-1 + offset)")
+  p.add_argument("--seed-offset", type=int, default=0)
+  p.add_argument("--seed-batch", type=int, default=0, help="seeds trained at once (0: all of them)")
+  p.add_argument("--ablation", action="store_true", help="appendix A: case1..3 vs imp-hrl")
+  p.add_argument("--task", default="wipe", help="the ablation's task")
+  p.add_argument("--preset", default="fast", help="SAC preset: fast | paper")
+  p.add_argument("--num-envs", type=int, default=64, help="envs per seed")
+  p.add_argument(
+    "--env-steps", type=int, default=500_000, help="low-level steps per seed, prefill included"
+  )
+  p.add_argument("--eval-every", type=int, default=10, help="epochs between curve points")
+  p.add_argument("--curve-episodes", type=int, default=20, help="episodes per curve point")
+  p.add_argument("--success-episodes", type=int, default=20, help="final success episodes")
+  p.add_argument("--force-episodes", type=int, default=500, help="final force/sketch episodes")
+  p.add_argument("--comp-runs", type=int, default=30, help="successful runs per seed for f_comp")
+  p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="env override")
+  p.add_argument("--sac", action="append", default=[], metavar="KEY=VALUE", help="SAC override")
+  p.add_argument("--out", default=None, help="run folder (default runs/reproduce[-ablation])")
+  p.add_argument("--force", action="store_true", help="retrain results that already exist")
+  p.add_argument("--report-only", action="store_true", help="redraw the report from results/")
+  p.add_argument("--no-progress", action="store_true", help="no per-epoch log lines")
+
+
+def _error(msg: str) -> int:
+  print(f"impjax reproduce: error: {msg}", file=sys.stderr)
+  return 2
+
+
+def _split(text: str) -> list[str]:
+  return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def resolve_tasks(
+  requested: Sequence[str], available: Sequence[str]
+) -> tuple[list[str], list[str]]:
+  """(tasks to run, tasks skipped because not registered yet); unknown names raise."""
+  unknown = [t for t in requested if t not in PAPER_TASKS]
+  if unknown:
+    raise ValueError(f"unknown task(s) {', '.join(unknown)}; the paper's: {', '.join(PAPER_TASKS)}")
+  run = [t for t in requested if t in available]
+  return run, [t for t in requested if t not in available]
+
+
+def run(args: argparse.Namespace) -> int:
+  from impjax.methods import get_method
+  from impjax.train_cli import _parse_kv
+
+  out = args.out or os.path.join("runs", "reproduce-ablation" if args.ablation else "reproduce")
+  if args.report_only:
+    results = load_results(out)
+    if not results:
+      return _error(f"{out}/results holds no results yet")
+    paths = write_report(results, out, ablation=args.ablation)
+    print(f"wrote {len(paths)} report files to {out}")
+    return 0
+  try:
+    requested = [args.task] if args.ablation else _split(args.tasks)
+    methods = list(ABLATION_METHODS) if args.ablation else _split(args.methods)
+    for m in methods:
+      get_method(m)
+    if args.seeds < 1:
+      raise ValueError("--seeds must be at least 1")
+    env_overrides = _parse_kv(args.env, "env")
+    sac_overrides = _parse_kv(args.sac, "SAC")
+    import envs_mjx
+
+    tasks, skipped = resolve_tasks(requested, envs_mjx.names())
+  except ValueError as e:
+    return _error(str(e))
+  for t in skipped:
+    print(
+      f"impjax reproduce: skipping task {t!r}: not registered yet "
+      f"(available: {', '.join(envs_mjx.names())})",
+      file=sys.stderr,
+    )
+  if not tasks:
+    return _error("none of the requested tasks is available")
+
+  from impjax.agents import config as sac_config
+
+  try:
+    sac = sac_config.get_config(args.preset, **sac_overrides)
+  except (ValueError, TypeError) as e:
+    return _error(str(e))
+  seeds = [args.seed_offset + i for i in range(args.seeds)]
+  t_start = time.time()
+  for task in tasks:
+    for method in methods:
+      path = result_path(out, task, method)
+      if os.path.exists(path) and not args.force:
+        print(f"{task}/{method}: reusing {path} (--force retrains)")
+        continue
+      env = envs_mjx.make(task, method=method, **env_overrides)
+      print(f"{task}/{method}: training seeds {seeds} ({args.env_steps} env steps each)")
+
+      def progress(env_steps: int, metrics: dict, task=task, method=method) -> None:
+        if args.no_progress or "eval/episode_return" not in metrics:
+          return
+        r = np.asarray(metrics["eval/episode_return"])
+        print(
+          f"  [{time.time() - t_start:7.0f}s] {task}/{method} steps {env_steps}: "
+          f"eval return {r.mean():.2f} (seeds {np.round(r, 2).tolist()})",
+          flush=True,
+        )
+
+      result = run_experiment(
+        env,
+        sac,
+        task=task,
+        method=method,
+        seeds=seeds,
+        num_envs=args.num_envs,
+        num_env_steps=args.env_steps,
+        num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+        eval_every=args.eval_every,
+        curve_episodes=args.curve_episodes,
+        success_episodes=args.success_episodes,
+        force_episodes=args.force_episodes,
+        comp_runs=args.comp_runs,
+        seed_batch=args.seed_batch or None,
+        control_dt=env.config.control_dt,
+        progress_fn=progress,
+        params_dir=os.path.join(out, "params", f"{task}-{method}"),
+      )
+      result["run"] = dict(
+        preset=args.preset,
+        env_overrides=env_overrides,
+        sac_overrides=sac_overrides,
+        sac=dataclasses.asdict(sac),
+      )
+      save_result(out, result)
+      s = np.asarray(result["success"]["per_seed"])
+      print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
+  results = load_results(out)
+  paths = write_report(results, out, ablation=args.ablation, skipped=skipped)
+  print(
+    f"done in {time.time() - t_start:.0f} s; report: " + ", ".join(sorted(paths)) + f" in {out}"
+  )
+  return 0
+
+
+# ---- training and evaluation ---------------------------------------------------------------
+
+
+def run_experiment(
+  env: Any,
+  sac: Any,
+  *,
+  task: str,
+  method: str,
+  seeds: Sequence[int],
+  num_envs: int,
+  num_control_steps: int,
+  num_env_steps: int | None = None,
+  num_epochs: int | None = None,
+  eval_every: int = 10,
+  curve_episodes: int = 20,
+  success_episodes: int = 20,
+  force_episodes: int = 500,
+  comp_runs: int = 30,
+  seed_batch: int | None = None,
+  eval_seed: int = 2025,
+  control_dt: float | None = None,
+  progress_fn: Callable[[int, dict], None] | None = None,
+  params_dir: str | None = None,
+) -> dict[str, Any]:
+  """Trains one (task, method) over ``seeds`` and evaluates it; returns a JSON-able dict.
+
+  Keys: ``task``, ``method``, ``seeds``, ``primitive_names``, ``atomic_ids``, ``env_steps``,
+  ``wall_s``; ``curve`` (``env_steps`` [E]; per seed ``walltime``, ``episode_return``,
+  ``episode_success`` [S][E]: the deterministic eval every ``eval_every`` epochs on
+  ``curve_episodes`` episodes); ``success`` (``per_seed`` fractions over
+  ``success_episodes``); ``force`` (per seed ``max_contact_force`` and ``success`` of the
+  ``force_episodes`` episodes); ``sequences`` (per seed the primitive-id sequences of its first
+  ``comp_runs`` successful episodes); ``samples`` (5 sample runs of the first seed as names,
+  successful ones first); ``stiffness_profile`` (one traced episode of the first seed).
+  """
+  import jax
+
+  from impjax.agents import acting
+  from impjax.agents import train as sac_train
+
+  seeds = [int(s) for s in seeds]
+  names = list(getattr(env, "primitive_names", [f"p{i}" for i in range(env.num_primitives)]))
+  networks = sac_train.make_networks(env, sac)
+  make = lambda n, trace=False: acting.make_evaluator(  # noqa: E731
+    env, networks, num_envs=n, num_control_steps=num_control_steps, record_trace=trace
+  )
+  curve_eval = make(curve_episodes)
+  success_eval = curve_eval if success_episodes == curve_episodes else make(success_episodes)
+  force_eval = make(force_episodes)
+  trace_eval = make(1, trace=True)
+
+  def take(tree: Any, g: int) -> Any:
+    return jax.tree.map(lambda x: x[g], tree)
+
+  batch = seed_batch or len(seeds)
+  curve_steps: list[int] = []
+  walltime: list[list[float]] = []
+  returns: list[list[float]] = []
+  successes: list[list[float]] = []
+  all_params = []
+  t0 = time.time()
+  env_steps = 0
+  for start in range(0, len(seeds), batch):
+    chunk = seeds[start : start + batch]
+    steps_c, wall_c, ret_c, succ_c = [], [], [], []
+
+    def eval_fn(params, epoch, chunk=chunk):
+      key = jax.random.fold_in(jax.random.PRNGKey(eval_seed), epoch)
+      outs = [jax.device_get(curve_eval(take(params.policy, g), key)) for g in range(len(chunk))]
+      return {
+        "eval/episode_return": np.array([float(np.mean(o["episode_return"])) for o in outs]),
+        "eval/episode_success": np.array([float(np.mean(o["success"] > 0.5)) for o in outs]),
+      }
+
+    def progress(steps, metrics, steps_c=steps_c, wall_c=wall_c, ret_c=ret_c, succ_c=succ_c):
+      if "eval/episode_return" in metrics:
+        steps_c.append(int(steps))
+        wall_c.append(float(metrics["training/walltime"]))
+        ret_c.append(np.asarray(metrics["eval/episode_return"], float))
+        succ_c.append(np.asarray(metrics["eval/episode_success"], float))
+      if progress_fn is not None:
+        progress_fn(steps, metrics)
+
+    _, params, metrics = sac_train.train(
+      env,
+      sac,
+      num_envs=num_envs,
+      num_env_steps=num_env_steps,
+      num_epochs=num_epochs,
+      eval_fn=eval_fn,
+      eval_every=eval_every,
+      progress_fn=progress,
+      replica_seeds=chunk,
+    )
+    env_steps = int(metrics.get("training/env_steps", 0))
+    curve_steps = steps_c
+    for g in range(len(chunk)):
+      walltime.append(wall_c)
+      returns.append([float(r[g]) for r in ret_c])
+      successes.append([float(s[g]) for s in succ_c])
+    all_params.append(params)
+  wall = time.time() - t0
+  params = jax.tree.map(lambda *xs: np.concatenate(xs), *all_params)
+  if params_dir is not None:
+    from impjax import checkpoint
+
+    checkpoint.save_tree(os.path.dirname(params_dir), os.path.basename(params_dir), 0, params)
+
+  key_success, key_force, key_trace = jax.random.split(jax.random.PRNGKey(eval_seed + 1), 3)
+  success_per_seed, forces, force_success, sequences = [], [], [], []
+  samples: list[list[str]] = []
+  for g in range(len(seeds)):
+    policy = take(params.policy, g)
+    s = jax.device_get(success_eval(policy, key_success))
+    success_per_seed.append(float(np.mean(np.asarray(s["success"]) > 0.5)))
+    f = jax.device_get(force_eval(policy, key_force))
+    ok = np.asarray(f["success"]) > 0.5
+    forces.append([float(x) for x in f["max_contact_force"]])
+    force_success.append([bool(x) for x in ok])
+    seqs = [[int(p) for p in row if p >= 0] for row in np.asarray(f["primitive_sequence"])]
+    sequences.append([seq for seq, good in zip(seqs, ok, strict=True) if good][:comp_runs])
+    if g == 0:
+      order = [i for i in range(len(seqs)) if ok[i]] + [i for i in range(len(seqs)) if not ok[i]]
+      samples = [[names[p] for p in seqs[i]] for i in order[:5]]
+  t = jax.device_get(trace_eval(take(params.policy, 0), key_trace))
+  length = int(t["episode_length"][0])
+  prim = [int(p) for p in np.asarray(t["primitive_trace"][0])[:length]]
+  profile = {
+    "seed": seeds[0],
+    "stiffness": np.asarray(t["stiffness_trace"][0])[:length].tolist(),
+    "primitive": [names[p] if p >= 0 else "none" for p in prim],
+    "success": bool(t["success"][0] > 0.5),
+    "control_dt": control_dt,
+  }
+  return {
+    "task": task,
+    "method": method,
+    "seeds": seeds,
+    "num_envs": num_envs,
+    "env_steps": env_steps,
+    "wall_s": wall,
+    "primitive_names": names,
+    "atomic_ids": [i for i, n in enumerate(names) if n == "atomic"],
+    "curve": {
+      "env_steps": curve_steps,
+      "walltime": walltime,
+      "episode_return": returns,
+      "episode_success": successes,
+      "episodes": curve_episodes,
+    },
+    "success": {"per_seed": success_per_seed, "episodes": success_episodes},
+    "force": {"max_contact_force": forces, "success": force_success, "episodes": force_episodes},
+    "sequences": sequences,
+    "comp_runs": comp_runs,
+    "samples": samples,
+    "samples_successful": int(sum(force_success[0][:])) if force_success else 0,
+    "stiffness_profile": profile,
+  }
+
+
+def result_path(out: str, task: str, method: str) -> str:
+  return os.path.join(out, "results", f"{task}-{method}.json")
+
+
+def save_result(out: str, result: dict[str, Any]) -> str:
+  path = result_path(out, result["task"], result["method"])
+  os.makedirs(os.path.dirname(path), exist_ok=True)
+  tmp = path + ".tmp"
+  with open(tmp, "w") as f:
+    json.dump(result, f, allow_nan=True)
+  os.replace(tmp, path)  # a crash never leaves half a result behind
+  return path
+
+
+def load_results(out: str) -> list[dict[str, Any]]:
+  results = []
+  for path in sorted(glob.glob(os.path.join(out, "results", "*.json"))):
+    with open(path) as f:
+      results.append(json.load(f))
+  return results
+
+
+# ---- derived numbers (all through impjax.metrics) ------------------------------------------
+
+
+def summarize(result: dict[str, Any]) -> dict[str, Any]:
+  """The numbers the report shows for one (task, method), computed with `impjax.metrics`."""
+  from impjax import metrics
+
+  success = np.asarray(result["success"]["per_seed"], float)
+  forces = np.asarray(result["force"]["max_contact_force"], float)
+  ok = np.asarray(result["force"]["success"], bool)
+  force = metrics.max_force_stats(forces.reshape(-1), ok.reshape(-1))
+  comp = [
+    metrics.compositionality(seqs, result["atomic_ids"]) if seqs else math.nan
+    for seqs in result["sequences"]
+  ]
+  comp_arr = np.asarray(comp, float)
+  with np.errstate(invalid="ignore"):
+    comp_mean = float(np.nanmean(comp_arr)) if np.isfinite(comp_arr).any() else math.nan
+    comp_std = float(np.nanstd(comp_arr)) if np.isfinite(comp_arr).any() else math.nan
+
+  curve = result["curve"]
+  steps = np.asarray(curve["env_steps"], float)
+  raw = np.asarray(curve["episode_return"], float)
+  learning: dict[str, Any] = {"env_steps": steps.tolist()}
+  if steps.size:
+    lo, hi = float(np.nanmin(raw)), float(np.nanmax(raw))
+    norm = np.stack([metrics.normalize_curve(r, lo, hi) for r in raw])
+    _, mean, std = metrics.mean_std_over_seeds(norm)
+    wall = np.mean(np.asarray(curve["walltime"], float), axis=0)
+    conv = metrics.convergence_time(steps, mean)
+    conv_wall = metrics.convergence_time(wall, mean)
+    learning.update(
+      walltime=wall.tolist(),
+      mean=mean.tolist(),
+      std=std.tolist(),
+      normalization={"lo": lo, "hi": hi},
+      convergence={
+        "index": conv.index,
+        "env_steps": conv.step,
+        "wall_s": conv_wall.step,
+        "plateau": conv.plateau,
+      },
+    )
+  return {
+    "success_mean": float(100 * success.mean()),
+    "success_std": float(100 * success.std()),
+    "success_per_seed": (100 * success).tolist(),
+    "success_episodes": result["success"]["episodes"],
+    "force_mean": force.mean,
+    "force_std": force.std,
+    "force_count": force.count,
+    "force_episodes": result["force"]["episodes"],
+    "compositionality_mean": comp_mean,
+    "compositionality_std": comp_std,
+    "compositionality_per_seed": comp,
+    "learning": learning,
+  }
+
+
+# ---- report ---------------------------------------------------------------------------------
+
+
+def _cell(mean: float, std: float, digits: int = 1) -> str:
+  if not math.isfinite(mean):
+    return "n/a"
+  return f"{mean:.{digits}f} ± {std:.{digits}f}" if math.isfinite(std) else f"{mean:.{digits}f}"
+
+
+def _nan_to_none(x: Any) -> Any:
+  if isinstance(x, float) and not math.isfinite(x):
+    return None
+  if isinstance(x, dict):
+    return {k: _nan_to_none(v) for k, v in x.items()}
+  if isinstance(x, list):
+    return [_nan_to_none(v) for v in x]
+  return x
+
+
+def _dump(path: str, obj: Any) -> None:
+  with open(path, "w") as f:
+    json.dump(_nan_to_none(obj), f, indent=2)  # strict JSON: NaN -> null
+
+
+def success_table(
+  results: Sequence[dict[str, Any]], tasks: Sequence[str], methods: Sequence[str]
+) -> tuple[str, dict[str, Any]]:
+  """The paper's success table: a row per method, a column per task, % mean ± std over seeds."""
+  by = {(r["task"], r["method"]): summarize(r) for r in results}
+  head = "| | " + " | ".join(t.capitalize() for t in tasks) + " |"
+  lines = [head, "|---|" + "---|" * len(tasks)]
+  cells: dict[str, dict[str, Any]] = {}
+  for m in methods:
+    row, cells[m] = [], {}
+    for t in tasks:
+      s = by.get((t, m))
+      if s is None:
+        row.append(NOT_RUN)
+        cells[m][t] = None
+        continue
+      row.append(_cell(s["success_mean"], s["success_std"]))
+      cells[m][t] = {
+        "mean": s["success_mean"],
+        "std": s["success_std"],
+        "per_seed": s["success_per_seed"],
+        "episodes": s["success_episodes"],
+        "seeds": len(s["success_per_seed"]),
+      }
+    lines.append(f"| {ROW_LABELS.get(m, m)} | " + " | ".join(row) + " |")
+  table = "\n".join(lines) + "\n"
+  data = {
+    "layout": "rows: methods, columns: tasks; success rate (%) mean ± std over seeds",
+    "tasks": list(tasks),
+    "methods": list(methods),
+    "cells": cells,
+  }
+  return table, data
+
+
+def write_report(
+  results: Sequence[dict[str, Any]],
+  out: str,
+  *,
+  ablation: bool = False,
+  skipped: Sequence[str] = (),
+) -> dict[str, str]:
+  """Writes the tables and figures for ``results`` into ``out``; returns name -> path."""
+  from experiments import plots
+
+  os.makedirs(out, exist_ok=True)
+  tasks = [t for t in PAPER_TASKS if any(r["task"] == t for r in results)]
+  tasks += sorted({r["task"] for r in results} - set(tasks))  # e.g. the toy env in tests
+  order = list(ABLATION_METHODS) if ablation else ["maple", "imp-hrl", "case1", "case2", "case3"]
+  methods = [m for m in order if any(r["method"] == m for r in results)]
+  methods += sorted({r["method"] for r in results} - set(methods))
+  columns = tasks + [t for t in skipped if t not in tasks]
+  summaries = {(r["task"], r["method"]): summarize(r) for r in results}
+  res = {(r["task"], r["method"]): r for r in results}
+  paths: dict[str, str] = {}
+
+  def path(name: str) -> str:
+    paths[name] = os.path.join(out, name)
+    return paths[name]
+
+  # Success table (Markdown + JSON).
+  table, data = success_table(results, columns, methods)
+  with open(path("success_table.md"), "w") as f:
+    f.write("# Success rates (%), simulation\n\n")
+    f.write(table)
+    f.write(
+      "\nDeterministic policy, freshly randomised episodes; mean ± std over seeds. "
+      f"'{NOT_RUN}': task not trained in this run.\n"
+    )
+  _dump(path("success_table.json"), data)
+
+  # Max interaction force: mean ± std over successful episodes (all seeds).
+  f_mean = {
+    t: {m: summaries[(t, m)]["force_mean"] for m in methods if (t, m) in summaries} for t in tasks
+  }
+  f_std = {
+    t: {m: summaries[(t, m)]["force_std"] for m in methods if (t, m) in summaries} for t in tasks
+  }
+  plots.grouped_bars(
+    f_mean,
+    f_std,
+    path=path("max_force.png"),
+    ylabel="max interaction force (N)",
+    title="Max interaction force over successful episodes",
+  )
+  _dump(
+    path("max_force.json"),
+    {
+      t: {
+        m: {
+          "mean": summaries[(t, m)]["force_mean"],
+          "std": summaries[(t, m)]["force_std"],
+          "successful_episodes": summaries[(t, m)]["force_count"],
+          "episodes_per_seed": summaries[(t, m)]["force_episodes"],
+        }
+        for m in methods
+        if (t, m) in summaries
+      }
+      for t in tasks
+    },
+  )
+
+  # Compositionality + 5 sample sequences per (task, method).
+  keys = [(t, m) for t in tasks for m in methods if (t, m) in res]
+  names = list(dict.fromkeys(n for k in keys for n in res[k]["primitive_names"]))
+  plots.sequence_rows(
+    {f"{t} / {m}": res[(t, m)]["samples"] for t, m in keys},
+    path=path("compositionality.png"),
+    primitive_names=names,
+    scores={f"{t} / {m}": summaries[(t, m)]["compositionality_mean"] for t, m in keys},
+  )
+  _dump(
+    path("compositionality.json"),
+    {
+      t: {
+        m: {
+          "mean": summaries[(t, m)]["compositionality_mean"],
+          "std": summaries[(t, m)]["compositionality_std"],
+          "per_seed": summaries[(t, m)]["compositionality_per_seed"],
+          "runs_per_seed": [len(s) for s in res[(t, m)]["sequences"]],
+          "samples": res[(t, m)]["samples"],
+        }
+        for m in methods
+        if (t, m) in res
+      }
+      for t in tasks
+    },
+  )
+
+  # Learning curves with the convergence point.
+  panels: dict[str, dict[str, dict]] = {}
+  for t, m in keys:
+    lr = summaries[(t, m)]["learning"]
+    if "mean" not in lr:
+      continue
+    c = lr["convergence"]
+    label = None
+    if math.isfinite(c["env_steps"]):
+      label = f"{c['env_steps']:.3g} steps, {c['wall_s']:.0f} s"
+    panels.setdefault(t, {})[m] = {
+      "x": lr["env_steps"],
+      "mean": lr["mean"],
+      "std": lr["std"],
+      "converged_x": c["env_steps"],
+      "converged_label": label,
+    }
+  if panels:
+    plots.learning_curves(panels, path=path("learning_curves.png"))
+  _dump(
+    path("learning_curves.json"),
+    {t: {m: summaries[(t, m)]["learning"] for m in methods if (t, m) in res} for t in tasks},
+  )
+
+  # Stiffness profiles of one traced episode each.
+  profiles = {
+    f"{t} / {m} (seed {res[(t, m)]['stiffness_profile']['seed']})": {
+      "stiffness": res[(t, m)]["stiffness_profile"]["stiffness"],
+      "primitive": res[(t, m)]["stiffness_profile"]["primitive"],
+      "primitive_names": res[(t, m)]["primitive_names"],
+    }
+    for t, m in keys
+    if res[(t, m)]["stiffness_profile"]["primitive"]
+  }
+  if profiles:
+    dts = {res[k]["stiffness_profile"].get("control_dt") for k in keys}
+    plots.stiffness_profiles(
+      profiles, path=path("stiffness_profiles.png"), control_dt=dts.pop() if len(dts) == 1 else None
+    )
+
+  if ablation:
+    for t in tasks:
+      conv = {
+        m: summaries[(t, m)]["learning"].get("convergence", {}).get("env_steps", math.nan)
+        for m in methods
+        if (t, m) in summaries
+      }
+      plots.ablation_panels(
+        conv, f_mean[t], f_std[t], path=path("ablation.png"), title=f"Ablation on {t}"
+      )
+      lines = [
+        f"# Ablation (appendix A) on {t}",
+        "",
+        "| | success (%) | convergence (env steps) | convergence (s) | max force (N) |",
+        "|---|---|---|---|---|",
+      ]
+      rows = {}
+      for m in conv:
+        s = summaries[(t, m)]
+        c = s["learning"].get("convergence", {})
+        rows[m] = {
+          "success_mean": s["success_mean"],
+          "success_std": s["success_std"],
+          "convergence_env_steps": c.get("env_steps", math.nan),
+          "convergence_wall_s": c.get("wall_s", math.nan),
+          "force_mean": s["force_mean"],
+          "force_std": s["force_std"],
+        }
+        r = rows[m]
+        lines.append(
+          f"| {ROW_LABELS.get(m, m)} | {_cell(r['success_mean'], r['success_std'])} | "
+          f"{r['convergence_env_steps']:.3g} | {r['convergence_wall_s']:.0f} | "
+          f"{_cell(r['force_mean'], r['force_std'])} |"
+        )
+      with open(path("ablation.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+      _dump(path("ablation.json"), {"task": t, "methods": rows})
+  return paths
