@@ -16,7 +16,7 @@ import os
 import sys
 import time
 
-DEFAULTS = dict(task="lift", method="imp-hrl", preset="fast", num_envs=32, env_steps=60_000)
+DEFAULTS = dict(task="lift", method="imp-hrl", preset="fast", num_envs=32, env_steps=40_000)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -141,6 +141,9 @@ def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
 
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
+  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
+    # A short run should not spend its whole budget prefilling: cap it at a tenth.
+    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
   if not resume:
     run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
     checkpoint.write_config(out, run_cfg)
