@@ -227,8 +227,10 @@ def run_experiment(
   ``episode_success`` [S][E]: the deterministic eval every ``eval_every`` epochs on
   ``curve_episodes`` episodes); ``success`` (``per_seed`` fractions over
   ``success_episodes``); ``force`` (per seed ``max_contact_force`` and ``success`` of the
-  ``force_episodes`` episodes); ``sequences`` (per seed the primitive-id sequences of its first
-  ``comp_runs`` successful episodes); ``samples`` (5 sample runs of the first seed as names,
+  ``force_episodes`` episodes); ``mean_stiffness`` (per seed, the episodes' mean stiffness
+  per axis averaged over those episodes; zeros for envs without stiffness); ``sequences``
+  (per seed the primitive-id sequences of its first ``comp_runs`` successful episodes);
+  ``samples`` (5 sample runs of the first seed as names,
   successful ones first); ``stiffness_profile`` (one traced episode of the first seed).
   """
   import jax
@@ -305,7 +307,7 @@ def run_experiment(
     checkpoint.save_tree(os.path.dirname(params_dir), os.path.basename(params_dir), 0, params)
 
   key_success, key_force, key_trace = jax.random.split(jax.random.PRNGKey(eval_seed + 1), 3)
-  success_per_seed, forces, force_success, sequences = [], [], [], []
+  success_per_seed, forces, force_success, sequences, stiffness = [], [], [], [], []
   samples: list[list[str]] = []
   for g in range(len(seeds)):
     policy = take(params.policy, g)
@@ -314,6 +316,7 @@ def run_experiment(
     f = jax.device_get(force_eval(policy, key_force))
     ok = np.asarray(f["success"]) > 0.5
     forces.append([float(x) for x in f["max_contact_force"]])
+    stiffness.append(np.mean(np.asarray(f["mean_stiffness"], float), axis=0).tolist())
     force_success.append([bool(x) for x in ok])
     seqs = [[int(p) for p in row if p >= 0] for row in np.asarray(f["primitive_sequence"])]
     sequences.append([seq for seq, good in zip(seqs, ok, strict=True) if good][:comp_runs])
@@ -348,6 +351,7 @@ def run_experiment(
     },
     "success": {"per_seed": success_per_seed, "episodes": success_episodes},
     "force": {"max_contact_force": forces, "success": force_success, "episodes": force_episodes},
+    "mean_stiffness": stiffness,
     "sequences": sequences,
     "comp_runs": comp_runs,
     "samples": samples,
@@ -430,6 +434,7 @@ def summarize(result: dict[str, Any]) -> dict[str, Any]:
     "force_std": force.std,
     "force_count": force.count,
     "force_episodes": result["force"]["episodes"],
+    "mean_stiffness": np.mean(np.asarray(result["mean_stiffness"], float), axis=0).tolist(),
     "compositionality_mean": comp_mean,
     "compositionality_std": comp_std,
     "compositionality_per_seed": comp,
@@ -555,6 +560,7 @@ def write_report(
           "std": summaries[(t, m)]["force_std"],
           "successful_episodes": summaries[(t, m)]["force_count"],
           "episodes_per_seed": summaries[(t, m)]["force_episodes"],
+          "mean_stiffness": summaries[(t, m)]["mean_stiffness"],
         }
         for m in methods
         if (t, m) in summaries

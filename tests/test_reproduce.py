@@ -141,6 +141,7 @@ def test_report_numbers_equal_impjax_metrics(report):
     )
     got = force["toy"][m]
     assert got["successful_episodes"] == f.count
+    np.testing.assert_allclose(got["mean_stiffness"], np.mean(r["mean_stiffness"], axis=0))
     if f.count:
       np.testing.assert_allclose([got["mean"], got["std"]], [f.mean, f.std])
 
