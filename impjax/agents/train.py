@@ -465,7 +465,9 @@ def train(
 
   pmap = functools.partial(jax.pmap, axis_name=AXIS, devices=local_devices)
   # Replicas: a vmap over the leading replica axis inside the pmap (collectives over 'i' stay
-  # per replica). Each device holds [G, ...] of everything.
+  # per replica). Each device holds [G, ...] of everything. Under vmap the rollout's
+  # "reset only if any env is done" cond becomes a select, so resets are computed every
+  # control step (about one forward pass against a control step's substeps).
   rep = jax.vmap if replicated else (lambda f: f)
   init_fn = pmap(rep(init_local))
   prefill_fn = pmap(rep(prefill), donate_argnums=(0,))
