@@ -3,7 +3,7 @@ Franka Emika Panda with a wiping tool instead of the gripper (Wipe task), writte
 
 The arm (link0 ... link7, joints, inertias, actuators tau1-7) is a copy of panda.xml and must stay
 identical to it (tests/test_tasks.py checks this); see panda.xml for the sources of kinematics,
-inertial parameters and limits. The hand carries a flat disc tool (radius 0.04 m) instead of the
+inertial parameters and limits. The hand carries a flat square pad (8 x 8 cm) instead of the
 fingers: no finger joints or actuators, so the env's gripper is a no-op (MAPLE's WipingGripper has
 0 DoF). Only the tool makes contacts.
 -->
@@ -15,7 +15,7 @@ fingers: no finger joints or actuators, so the env's gripper is a no-op (MAPLE's
       <default class="tool">
         <!-- Low friction: the table's (randomised) friction wins MuJoCo's max rule. -->
         <geom contype="1" conaffinity="1" condim="3" friction="0.3 0.005 0.0001" group="1"
-              solref="0.04 1" solimp="0.95 0.99 0.001" priority="0" rgba="0.2 0.4 0.8 1"/>
+              solref="0.04 1" solimp="0.5 0.95 0.004" priority="0" rgba="0.2 0.4 0.8 1"/>
       </default>
     </default>
   </default>
@@ -61,15 +61,17 @@ fingers: no finger joints or actuators, so the env's gripper is a no-op (MAPLE's
                     <joint name="joint7" range="-2.8973 2.8973"/>
                     <geom type="cylinder" size="0.045 0.03" pos="0 0 0.07"/>
                     <!-- Flange at d = 0.107; the hand is mounted rotated -45 deg about z. -->
-                    <!-- The wiping tool replaces the fingers: a flat disc whose bottom face is the
-                         EE site (its footprint wipes the stains, see wipe.py). -->
+                    <!-- The wiping tool replaces the fingers: a flat square pad whose bottom face is
+                         the EE site (its footprint wipes the stains, see wipe.py). A box, not a
+                         disc: MJX's float32 plane-cylinder contact is ill-conditioned for a disc
+                         parallel to the plane (contact distances jump by up to the radius). -->
                     <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834">
                       <inertial mass="0.83" pos="-0.01 0 0.04" diaginertia="0.0012 0.0027 0.0019"/>
                       <geom name="hand_capsule" type="capsule" size="0.028"
                             fromto="0 -0.075 0.035 0 0.075 0.035" rgba="0.9 0.9 0.9 1"/>
                       <geom name="tool_stem" type="cylinder" size="0.015 0.02" pos="0 0 0.07"
                             rgba="0.3 0.3 0.3 1"/>
-                      <geom name="wipe_tool" class="tool" type="cylinder" size="0.04 0.008"
+                      <geom name="wipe_tool" class="tool" type="box" size="0.04 0.04 0.008"
                             pos="0 0 0.0954"/>
                       <site name="grip_site" pos="0 0 0.1034" size="0.006" rgba="1 0 0 0.5" group="2"/>
                     </body>

@@ -1,4 +1,4 @@
-"""Wipe: stains on the table, wiped off by a disc tool pressed onto them (the paper's appendix).
+"""Wipe: stains on the table, wiped off by a pad pressed onto them (the paper's appendix).
 
 Stains: ``NUM_MARKERS`` markers along one random connected path (robosuite's WipeArena: 5 mm
 steps, direction drifting and turned back at the region's edge), line width 4 cm, inside a
@@ -6,11 +6,11 @@ region of 40 % of the (MAPLE-sized, 0.5 x 0.8 m) wipe table's half extents ("cov
 centred 0.46 m in front of the robot base as in MAPLE. The markers are env state (positions and
 an alive mask in ``info``), not geoms, so the only contacts are tool-table.
 
-A marker is wiped when the tool touches the table (a tool-table contact within ``CONTACT_DIST``:
-the contact force chatters between substeps, the contact itself does not) and the marker's centre
-lies inside the tool's disc footprint. It is checked
-every control step against the footprint swept since the previous control step (when the tool was
-in contact at both ends), so fast strokes do not skip markers.
+A marker is wiped when the tool (a square sponge pad) touches the table (a tool-table contact
+within ``CONTACT_DIST``: the contact force chatters between substeps, the contact does not) and
+the marker's centre lies inside the tool's footprint (the pad's inscribed disc, radius 4 cm).
+It is checked every control step against the footprint swept since the previous control step
+(when the tool was in contact at both ends), so fast strokes do not skip markers.
 
 Success: no marker left. Shaping and the per-primitive force term as MAPLE's Wipe
 (``reference/maple_robosuite.md`` §1.6), normalised by 1.5.
@@ -92,7 +92,8 @@ class WipeEnv(PandaPrimitiveEnv):
   robot_geom_names = ("wipe_tool",)
 
   def _post_init(self) -> None:
-    self.tool_radius = float(self._mj_model.geom("wipe_tool").size[0])
+    # The footprint: the square pad's inscribed disc (yaw-free, and exact to sweep).
+    self.tool_radius = float(min(self._mj_model.geom("wipe_tool").size[:2]))
 
   def _reset_task(self, rng, qpos, table_z):
     markers = stain_path(rng, table_z)

@@ -1,0 +1,263 @@
+"""Door, Wipe and Cleanup: physics sanity, randomisation, scripted and random success, task
+mechanics (Door's latch, Wipe's contact-only wiping and its stiffness-force relation).
+
+MJX compiles slowly on CPU (~45 s per jitted control step), so each task compiles exactly two
+functions, shared by every test through ``harness(task)``: ``reset`` (at XLA optimisation level
+0: it runs once per batch, so its compile time is what matters) and ``control_step``, both
+vmapped over the same 32 envs. Scripted and random policies run through
+``experiments.scripted.rollout_control`` (one control step per call; an env starts its next
+primitive as soon as the last one finished).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+import envs_mjx
+from envs_mjx import cleanup as cleanup_task
+from envs_mjx import door as door_task
+from envs_mjx import wipe as wipe_task
+from envs_mjx.base import ASSET_DIR
+from experiments import scripted as S
+
+NUM_ENVS = 32
+TASKS = ("door", "wipe", "cleanup")
+RANDOM_CALLS = 50
+FAST_COMPILE = {"xla_backend_optimization_level": 0}
+
+
+class Harness:
+  """One task's env, its two compiled functions and cached rollouts."""
+
+  def __init__(self, task: str):
+    self.task = task
+    self.env = envs_mjx.make(task)
+    keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
+    self.reset = jax.jit(jax.vmap(self.env.reset)).lower(keys).compile(FAST_COMPILE)
+    self.control = jax.jit(jax.vmap(self.env.control_step))
+    self.initial = self.reset(keys)
+
+  def rollout(self, policy, max_steps: int | None = None, on_step=None):
+    return S.rollout_control(self.env, self.initial, policy, self.control, max_steps, on_step)
+
+  @functools.cached_property
+  def scripted(self):
+    return self.rollout(S.ScriptPolicy(self.env, S.SCRIPTS[self.task](self.env)))
+
+  @functools.cached_property
+  def random(self):
+    """Random calls until every env made RANDOM_CALLS of them (past the horizon each control
+    step is one call); success is read at the horizon."""
+    env = self.env
+    policy = S.random_policy(env, np.random.default_rng(0))
+    seen = {"finite": True, "success_at_horizon": None}
+
+    def check(states):
+      seen["finite"] &= bool(np.all(np.isfinite(S._np(states.data.qpos))))
+      seen["finite"] &= bool(np.all(np.isfinite(S._np(states.obs))))
+      steps = S._np(states.info["steps"])
+      if seen["success_at_horizon"] is None and np.all(steps >= env.config.horizon):
+        seen["success_at_horizon"] = S._np(states.metrics["success"])
+
+    states = self.initial
+    for _ in range(env.config.horizon + RANDOM_CALLS):
+      if np.all(S._np(states.metrics["num_primitives"]) >= RANDOM_CALLS):
+        break
+      states = S.rollout_control(env, states, policy, self.control, 1, check)
+    return states, seen
+
+
+@functools.cache
+def harness(task: str) -> Harness:
+  return Harness(task)
+
+
+def _objects(h: Harness, states) -> np.ndarray:
+  """(B, K, 3) positions that must stay in the scene."""
+  env, d = h.env, states.data
+  ee = S._np(d.site_xpos[:, env._site])[:, None]
+  if h.task == "door":
+    return np.concatenate([ee, S._np(d.site_xpos[:, env._grip_site])[:, None]], 1)
+  if h.task == "cleanup":
+    bodies = [env._can_body, env._jello_body]
+    return np.concatenate([ee, S._np(d.xpos[:, bodies])], 1)
+  return ee
+
+
+# ---- generic ---------------------------------------------------------------------------------
+def test_registered():
+  assert set(TASKS) <= set(envs_mjx.names())
+  for task in TASKS:
+    assert envs_mjx.default_config(task).skills
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_random_calls_stay_finite_and_in_scene(task):
+  h = harness(task)
+  states, seen = h.random
+  assert np.all(S._np(states.metrics["num_primitives"]) >= RANDOM_CALLS)
+  assert seen["finite"]
+  assert np.mean(S._np(states.metrics["unstable"])) <= 0.05
+  pos = _objects(h, states)
+  assert np.all(np.abs(pos[..., :2]) < 0.6), pos[..., :2].max()
+  assert np.all((pos[..., 2] > 0.7) & (pos[..., 2] < 1.4))
+  if task == "door":
+    hinge = S._np(states.data.qpos[:, h.env._hinge_q])
+    assert np.all((hinge > -0.05) & (hinge < 1.85))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_random_policy_rarely_succeeds(task):
+  _, seen = harness(task).random
+  assert seen["success_at_horizon"] is not None
+  assert np.mean(seen["success_at_horizon"]) <= 0.05
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_reset_randomises_each_env(task):
+  h = harness(task)
+  info = h.initial.info
+  for key in ("table_friction", "table_dz"):
+    assert np.std(S._np(info[key])) > 1e-3, key
+  pos = _objects(h, h.initial)
+  assert np.all(np.std(pos, axis=0) > 1e-3)  # EE (initial posture noise) and objects
+  if task == "door":
+    assert np.std(S._np(info["door_yaw"])) > 1e-2
+    assert np.all(np.std(S._np(info["door_pos"]), axis=0) > 1e-3)
+  if task == "wipe":
+    markers = S._np(info["markers"])
+    assert np.std(markers[:, 0, :2], axis=0).min() > 1e-2
+    # One connected path: consecutive markers 5 mm apart, inside the stain region.
+    step = np.linalg.norm(np.diff(markers[..., :2], axis=1), axis=-1)
+    assert np.all(step < 0.0051)
+    assert np.allclose(markers[..., 2], S._np(info["table_z"])[:, None])
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_keypoints_shapes(task):
+  h = harness(task)
+  one = jax.tree.map(lambda x: x[0], h.initial)
+  points, mask, tau = jax.eval_shape(h.env.keypoints, one.data, one.info)
+  assert points.shape[0] == 7 and points.shape[2] == 3
+  assert mask.shape == points.shape[:2] and tau.shape == (7, 3)
+
+
+@pytest.mark.parametrize("task,threshold", [("door", 0.8), ("wipe", 0.6), ("cleanup", 0.8)])
+def test_scripted_solution_succeeds(task, threshold):
+  states = harness(task).scripted
+  assert np.mean(S._np(states.metrics["success"])) >= threshold
+  assert np.all(S._np(states.info["steps"]) <= harness(task).env.config.horizon)
+
+
+# ---- Door ------------------------------------------------------------------------------------
+def test_door_stays_shut_unless_the_latch_is_released():
+  h = harness("door")
+  env = h.env
+  script = S.SCRIPTS["door"](env)
+  # Same grasp and pulls, but the lever is never turned: pull along the arc with lever up.
+  pull = [S.Call("reach_osc", _arc(q), c.stiffness) for q, c in zip((0.35, 0.75), script[2:4])]
+  states = h.rollout(S.ScriptPolicy(env, [script[0], *pull]))
+  hinge = S._np(states.data.qpos[:, env._hinge_q])
+  lever = S._np(states.data.qpos[:, env._handle_q])
+  assert np.all(lever < door_task.LATCH_RELEASE)
+  assert np.all(hinge < 0.05), hinge.max()
+  assert np.all(S._np(states.metrics["success"]) == 0)
+  # The scripted solution turns the lever first, and the door opens.
+  opened = S._np(h.scripted.data.qpos[:, env._hinge_q])
+  assert np.mean(opened > door_task.DOOR_SUCCESS) >= 0.8
+
+
+def _arc(hinge: float):
+  def fn(e, s):
+    grip = jax.vmap(lambda p, y: e.grip_point(p, y, hinge, 0.0))
+    return S._np(grip(s.info["door_pos"], s.info["door_yaw"]))
+
+  return fn
+
+
+# ---- Wipe ------------------------------------------------------------------------------------
+WIPE_GROUPS = {"hover": slice(0, 10), "soft": slice(10, 21), "stiff": slice(21, 32)}
+
+
+@functools.cache
+def wipe_probe():
+  """One batch, three groups: strokes along the path hovering 3 cm up (no contact; K_z = 300),
+  pressed strokes with K_z = 10 and pressed strokes with K_z = 300."""
+  h = harness("wipe")
+  env = h.env
+  hover = np.zeros(NUM_ENVS, bool)
+  hover[WIPE_GROUPS["hover"]] = True
+  kz = np.full(NUM_ENVS, 10.0)
+  kz[WIPE_GROUPS["stiff"]] = 300.0
+  kz[hover] = 300.0  # holds the hover height
+  stiff = np.stack(
+    [np.full(NUM_ENVS, 250.0), np.full(NUM_ENVS, 250.0), kz, np.full(NUM_ENVS, 150.0)], -1
+  )
+
+  def stroke(j):
+    def fn(e, s):
+      m, z = S._np(s.info["markers"]), S._np(s.info["table_z"])
+      p = S._stroke(S.ee_pos(e, s), m[:, (j + 1) * 20, :2], z)
+      p[hover, 2] = z[hover] + 0.03  # start 3 cm up and stay level
+      p[hover, 5] = 0.0
+      return p
+
+    return fn
+
+  first = S.SCRIPTS["wipe"](env)[0]
+  script = [first] + [S.Call("push", stroke(j), stiff) for j in range(3)]
+  return h.rollout(S.ScriptPolicy(env, script))
+
+
+def test_wipe_markers_disappear_only_under_contact():
+  states = wipe_probe()
+  alive = S._np(states.info["alive"]).sum(-1)
+  force = S._np(states.metrics["max_contact_force"])
+  g = WIPE_GROUPS
+  assert np.all(alive[g["hover"]] == wipe_task.NUM_MARKERS)
+  assert np.all(force[g["hover"]] == 0.0)
+  # Pressed strokes along 60 markers wipe many of them (K_z = 10 barely presses: not checked).
+  assert np.all(alive[g["stiff"]] < wipe_task.NUM_MARKERS - 20)
+  # The scripted solution wipes (under contact) everything in most envs.
+  assert np.mean(S._np(harness("wipe").scripted.info["alive"]).sum(-1) == 0) >= 0.6
+
+
+def test_wipe_lower_kz_gives_lower_force():
+  force = S._np(wipe_probe().metrics["max_contact_force"])
+  soft, stiff = force[WIPE_GROUPS["soft"]], force[WIPE_GROUPS["stiff"]]
+  assert np.all(soft > 0) and np.all(stiff > 0)
+  assert soft.mean() < 0.7 * stiff.mean(), (soft.mean(), stiff.mean())
+
+
+def test_wipe_robot_is_the_panda_arm():
+  """panda_wipe.xml copies panda.xml's arm; only the hand differs."""
+  lift = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, "scene.xml"))
+  wipe = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, "wipe.xml"))
+  for i in range(1, 8):
+    a, b = lift.body(f"link{i}"), wipe.body(f"link{i}")
+    for field in ("pos", "quat", "mass", "inertia", "ipos", "iquat"):
+      np.testing.assert_allclose(getattr(a, field), getattr(b, field), err_msg=f"link{i}.{field}")
+    ja, jb = lift.joint(f"joint{i}"), wipe.joint(f"joint{i}")
+    np.testing.assert_allclose(ja.range, jb.range)
+    np.testing.assert_allclose(
+      lift.actuator(f"tau{i}").ctrlrange, wipe.actuator(f"tau{i}").ctrlrange
+    )
+  assert wipe.nu == 7 and mujoco.mj_name2id(wipe, mujoco.mjtObj.mjOBJ_JOINT, "finger_joint1") < 0
+
+
+# ---- Cleanup ---------------------------------------------------------------------------------
+def test_cleanup_objects_start_apart_and_off_the_targets():
+  h = harness("cleanup")
+  env, d = h.env, h.initial.data
+  can, jello = S._np(d.xpos[:, env._can_body]), S._np(d.xpos[:, env._jello_body])
+  assert np.all(
+    np.linalg.norm(can[:, :2] - jello[:, :2], axis=-1) >= cleanup_task.MIN_SEPARATION - 1e-6
+  )
+  assert np.all(S._np(jax.vmap(env.in_bin)(d, h.initial.info)) == 0)
+  assert np.all(S._np(jax.vmap(env.jello_to_target)(d)) > cleanup_task.TARGET_RADIUS)
