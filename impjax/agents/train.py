@@ -279,6 +279,8 @@ def _replica_setup(
     if v.ndim == 0:
       raise ValueError(f"replica_info[{k!r}] needs a leading replica axis, got a scalar")
     sizes.add(v.shape[0])
+  if not sizes:
+    raise ValueError("replica_info is empty: give it keys, or give replica_seeds")
   if len(sizes) != 1:
     raise ValueError(f"replica_info and replica_seeds disagree on the replica count: {sizes}")
   (count,) = sizes
