@@ -15,6 +15,12 @@ from impjax import _xla_flags  # noqa: F401  (before JAX initialises a backend)
 with contextlib.redirect_stdout(io.StringIO()):
   from mujoco import mjx  # noqa: F401
 
+# jaxlib 0.10's batched LAPACK calls can deadlock XLA:CPU (vmapped mjx.step hangs): use plain
+# XLA code for small matrices on CPU. See impjax/_cpu_linalg.py.
+from impjax import _cpu_linalg
+
+_cpu_linalg.install()
+
 # name -> module; each task module has ``default_config()`` and ``make(config)``.
 _TASKS = {
   "lift": "envs_mjx.lift",
