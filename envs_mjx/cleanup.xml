@@ -36,7 +36,7 @@ can-jello, can-walls. The bin floor is the table (its plate is visual only).
     </body>
     <!-- The jello box's target (MAPLE: table centre + (-0.15, 0.15)), visual only. -->
     <site name="target" pos="-0.15 0.15 0.801" type="cylinder" size="0.10 0.0005"
-          rgba="0.2 0.8 0.3 0.3"/>
+          rgba="0.2 0.8 0.3 0.6"/>
   </worldbody>
   <contact>
     <pair geom1="left_pad" geom2="can" condim="3" friction="1.5 1.5 0.005 0.0001 0.0001"

@@ -5,7 +5,10 @@ the current batched state to the primitive's position parameters in world units 
 deltas, yaw), which are normalised here into MAPLE's action layout. Parameters come from the
 reset state's object positions (and, for Wipe, the stain markers); a few steps also read the
 current end-effector position so that consecutive wiping strokes chain without re-lifting.
-The batch runs with ``jax.vmap(env.step)`` (one primitive call per step).
+The batch runs with ``jax.vmap(env.step)`` (one primitive call per step, :func:`run_script`) or,
+with ``--driver control``, with ``jax.vmap(env.control_step)`` (:class:`ScriptPolicy` and
+:func:`rollout_control`: an env starts its next call as soon as its last one finished; the same
+driver runs random policies, learned ones and the renderer).
 
     python -m experiments.scripted --task door --num-envs 32
 """
@@ -22,6 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs_mjx.cleanup import BIN_XY, JELLO_HALF, TARGET_XY
+from envs_mjx.wipe import NUM_MARKERS
 from impjax import _xla_flags  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
 from impjax.primitives import POSITION_PARAM_DIM, PRIMITIVE_NAMES
 
@@ -34,7 +39,8 @@ class Call:
 
   primitive: str
   params: Params | None = None  # world-unit parameters; None for the gripper primitives
-  stiffness: tuple[float, float, float, float] = (150.0, 150.0, 150.0, 150.0)  # Kx Ky Kz Kpsi
+  # (Kx, Ky, Kz, Kpsi) in 1/s^2, or a (B, 4) array for per-env values.
+  stiffness: tuple[float, float, float, float] | np.ndarray = (150.0, 150.0, 150.0, 150.0)
 
 
 # ---- action encoding ---------------------------------------------------------------------------
@@ -76,7 +82,7 @@ def encode(env, primitive: str, params: np.ndarray | None, stiffness, batch: int
 
 # ---- helpers on batched states -----------------------------------------------------------------
 def _np(x) -> np.ndarray:
-  return np.asarray(jax.device_get(x))
+  return np.array(jax.device_get(x))  # a writable host copy
 
 
 def ee_pos(env, state) -> np.ndarray:
@@ -169,12 +175,10 @@ def wipe_script(env, chunk: int = 15, mop_up: int = 6) -> list[Call]:
     end = np.where(alive.sum(-1, keepdims=True) > 0, end, ee[:, :2])
     return _stroke(ee, end, _np(s.info["table_z"]))
 
-  from envs_mjx.wipe import NUM_MARKERS as n_markers
-
   # Stiff in xy to follow the path, soft in z: the press force is ~Lambda_z K_z 1.5 cm.
   stiff = (250.0, 250.0, 60.0, 150.0)
   calls = [Call("reach", start, (250.0, 250.0, 100.0, 150.0))]
-  calls += [Call("push", along(j), stiff) for j in range(-(-(n_markers - 1) // chunk))]
+  calls += [Call("push", along(j), stiff) for j in range(-(-(NUM_MARKERS - 1) // chunk))]
   calls += [Call("push", nearest_left, stiff) for _ in range(mop_up)]
   return calls
 
@@ -182,7 +186,6 @@ def wipe_script(env, chunk: int = 15, mop_up: int = 6) -> list[Call]:
 # ---- Cleanup -------------------------------------------------------------------------------------
 def cleanup_script(env) -> list[Call]:
   """Can into the box (grasp, reach above the box, open), then two pushes of the jello box."""
-  from envs_mjx.cleanup import BIN_XY, JELLO_HALF, TARGET_XY
 
   def grasp_can(e, s):
     can = _np(s.data.xpos[:, e._can_body])

@@ -17,15 +17,17 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
 import numpy as np
 
 DEFAULT_CAMERA = {
   "lookat": (-0.05, 0.0, 0.88),
   "distance": 1.55,
-  "azimuth": 145.0,
+  "azimuth": 40.0,
   "elevation": -28.0,
 }
+FAST_COMPILE = {"xla_backend_optimization_level": 0}
 # Fields that ``env.randomized_model`` may change per env and that rendering needs.
 _MODEL_FIELDS = ("body_pos", "body_quat", "geom_pos", "geom_quat", "geom_size", "site_pos")
 
@@ -81,6 +83,10 @@ class FrameRenderer:
     cam.lookat[:] = spec["lookat"]
     cam.distance, cam.azimuth, cam.elevation = spec["distance"], spec["azimuth"], spec["elevation"]
     self.camera = cam
+    # Group 3 holds the collision geoms (hand, finger pads, tool): draw them, the hand has no
+    # other visual.
+    self.option = mujoco.MjvOption()
+    self.option.geomgroup[3] = 1
 
   def frame(self, state, world: int | None = 0) -> np.ndarray:
     """(H, W, 3) uint8 image; ``world=None`` for an unbatched state."""
@@ -99,7 +105,7 @@ class FrameRenderer:
       self.data.mocap_pos[:] = np.asarray(d.mocap_pos)
       self.data.mocap_quat[:] = np.asarray(d.mocap_quat)
     mujoco.mj_forward(self.model, self.data)
-    self.renderer.update_scene(self.data, self.camera)
+    self.renderer.update_scene(self.data, self.camera, self.option)
     if "markers" in info:
       _draw_markers(self.renderer.scene, np.asarray(info["markers"]), np.asarray(info["alive"]))
     return self.renderer.render().copy()
@@ -148,7 +154,10 @@ def write_frames(path: str, frames: list[np.ndarray], fps: float) -> str:
   try:
     import imageio.v2 as imageio
 
-    imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+    with warnings.catch_warnings():
+      # imageio-ffmpeg starts ffmpeg with fork+exec, which is safe here.
+      warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+      imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
     return path
   except (ImportError, ValueError, RuntimeError) as e:
     gif = os.path.splitext(path)[0] + ".gif"
@@ -212,9 +221,10 @@ def run(args: argparse.Namespace) -> int:
   env, policy = _policy(args, env)
   camera = {"azimuth": args.azimuth, "elevation": args.elevation, "distance": args.distance}
   renderer = FrameRenderer(env, args.width, args.height, camera)
-  states = jax.jit(jax.vmap(env.reset))(
-    jax.random.split(jax.random.PRNGKey(args.seed), args.num_envs)
-  )
+  keys = jax.random.split(jax.random.PRNGKey(args.seed), args.num_envs)
+  # Reset runs once: compile it fast (XLA -O0 compiles ~4x faster on CPU).
+  reset = jax.jit(jax.vmap(env.reset)).lower(keys).compile(FAST_COMPILE)
+  states = reset(keys)
   frames = [renderer.frame(states)]
   single = os.path.splitext(args.out)[1].lower() == ".png" and args.steps is None
   if not single or args.policy or args.scripted:
