@@ -72,8 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     "--backend",
     choices=("mjx", "c", "all"),
     default="mjx",
-    help="env physics backend(s) to time with the controller: MJX, MuJoCo C via a jitted "
-    "host callback (impjax.backend_c), or both",
+    help="'mjx': the env (default); 'c': also time the impedance-controlled physics alone in "
+    "MJX ('mjx-controlled') and in MuJoCo C through jitted host callbacks "
+    "(impjax.backend_c, row 'c'); 'all' = both",
   )
   parser.add_argument("--no-primitive", action="store_true", help="skip primitive calls/s")
   parser.add_argument("--no-c", action="store_true", help="skip the MuJoCo C baselines")
@@ -232,11 +233,11 @@ def _gravity_comp_ctrl(env, qpos) -> Any:
   return ctrl
 
 
-def bench_mjx(env, states, n: int, args, backend_env=None) -> dict[str, Any]:
+def bench_mjx(env, states, n: int, args) -> dict[str, Any]:
   """Control steps/s and primitive calls/s of (a batch of ``n``) ``env``."""
   import jax
 
-  e = backend_env or env
+  e = env
   key = jax.random.PRNGKey(args.seed + 1)
   a_dim = env.action_size
 
@@ -294,6 +295,83 @@ def bench_mjx_raw(env, states, n: int, args) -> dict[str, Any]:
   exe, compile_s = compile_timed(raw, data)
   sec, reps = time_call(lambda: exe(data), args.repeats, args.budget_s)
   return {"physics_steps_per_s": n * nstep / sec, "compile_s": compile_s, "repeats": reps}
+
+
+def _controlled_targets(env, states, n: int, seed: int) -> tuple[Any, Any, Any, Any]:
+  """Per-env setpoints 0-5 cm from the reset EE pose, its yaw, random K, open gripper."""
+  import jax
+  import jax.numpy as jnp
+
+  from envs_mjx.base import FINGER_OPEN
+  from impjax.control import yaw_of
+
+  ctrl = env.config.controller
+  k1, k2 = jax.random.split(jax.random.PRNGKey(seed + 2))
+  pos = states.data.site_xpos[:, env._site]
+  rot = states.data.site_xmat[:, env._site].reshape(n, 3, 3)
+  setpoint = pos + jax.random.uniform(k1, (n, 3), minval=-0.05, maxval=0.05)
+  k = jax.random.uniform(k2, (n, 4), minval=ctrl.k_min, maxval=ctrl.k_max)
+  return setpoint, jax.vmap(yaw_of)(rot), k, jnp.full((n,), FINGER_OPEN)
+
+
+def bench_controlled(env, states, n: int, args, backend: str) -> dict[str, Any]:
+  """Physics under the impedance controller only (no primitive logic, reward, observation).
+
+  ``backend='mjx'``: ``step_with_controller`` with ``env.arm_torque``; ``'c'``: MuJoCo C via
+  :class:`impjax.backend_c.CPhysics`, the same torque function on C readouts.
+  """
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+
+  from envs_mjx import physics
+
+  setpoint, yaw, k, grip = _controlled_targets(env, states, n, args.seed)
+  nstep = args.steps * env.n_substeps
+  if backend == "mjx":
+    m = env.mjx_model
+
+    def one(d, sp, y, kk, g):
+      info = {"setpoint": sp, "setpoint_yaw": y, "stiffness": kk}
+
+      def controller(dd):
+        tau = env.arm_torque(m, dd, info)
+        return jnp.zeros(env.mj_model.nu).at[env._arm_act].set(tau).at[env._finger_act].set(g)
+
+      return physics.step_with_controller(m, d, controller)[0]
+
+    def fn(d):
+      body = lambda d, _: (jax.vmap(one)(d, setpoint, yaw, k, grip), None)
+      return jax.lax.scan(body, d, None, length=nstep)[0]
+
+    x0 = states.data
+  else:
+    from impjax import backend_c
+
+    cp = backend_c.CPhysics(env)
+    x0 = jnp.asarray(
+      cp.state_from_qpos_qvel(
+        np.asarray(states.data.qpos), np.asarray(states.data.qvel), np.asarray(states.data.ctrl)
+      )
+    )
+
+    def fn(s):
+      def body(s, _):
+        return jax.vmap(cp.control_substeps)(s, setpoint, yaw, k, grip)[0], None
+
+      return jax.lax.scan(body, s, None, length=args.steps)[0]
+
+  exe, compile_s = compile_timed(fn, x0)
+  sec, reps = time_call(lambda: exe(x0), args.repeats, args.budget_s)
+  phys = n * nstep / sec
+  return {
+    "physics_steps_per_s": phys,
+    "control_steps_per_s": phys / env.n_substeps,
+    "compile_s": compile_s,
+    "repeats": reps,
+    "scope": "controlled physics only (no primitive logic, reward or observation)",
+    **({"nthread": cp.nthread} if backend == "c" else {}),
+  }
 
 
 # ---- MuJoCo C baselines ---------------------------------------------------------------------
@@ -386,6 +464,10 @@ def _fmt(x: float | None) -> str:
   return f"{x:.3g}"
 
 
+def _ratio(a: float | None, b: float | None, digits: int = 3) -> str:
+  return f"{a / b:.{digits}f}" if a and b else "-"
+
+
 def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   """One line per (task, num_envs): MJX figures, raw MJX, MuJoCo C, and the ratios."""
   by_key: dict[tuple[str, int], dict[str, dict]] = {}
@@ -395,40 +477,37 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
       c_step[r["task"]] = r
     elif r["task"] != "hinge-chain-8":
       by_key.setdefault((r["task"], r["num_envs"]), {})[r["backend"]] = r
-  head = (
+  controlled = any("c" in b for b in by_key.values())
+  head = [
     "task", "envs", "MJX ctrl/s", "MJX phys/s", "prim/s", "raw mjx/s", "ctrl cost",
-    "C-cb phys/s", "C mj_step/s", "C rollout/s", "MJX/mj_step", "MJX/rollout", "compile s",
-  )  # fmt: skip
-  lines = [head]
+    "C mj_step/s", "C rollout/s", "MJX/mj_step", "MJX/rollout", "compile s",
+  ]  # fmt: skip
+  if controlled:
+    head += ["MJX-ctl phys/s", "C-cb phys/s", "C-cb/MJX-ctl"]
+  lines = [tuple(head)]
   for (task, n), b in sorted(by_key.items()):
-    mjx_r, raw, ro, cb = (
-      b.get("mjx", {}),
-      b.get("mjx-raw", {}),
-      b.get("mujoco-c-rollout", {}),
-      b.get("c", {}),
-    )
-    phys = mjx_r.get("physics_steps_per_s")
-    raw_p = raw.get("physics_steps_per_s")
+    get = lambda backend, key="physics_steps_per_s", b=b: b.get(backend, {}).get(key)
+    phys, raw_p, rop = get("mjx"), get("mjx-raw"), get("mujoco-c-rollout")
     cs = c_step.get(task, {}).get("physics_steps_per_s")
-    rop = ro.get("physics_steps_per_s")
-    comp = mjx_r.get("compile_s")
-    lines.append(
-      (
-        task,
-        str(n),
-        _fmt(mjx_r.get("control_steps_per_s")),
-        _fmt(phys),
-        _fmt(mjx_r.get("primitive_calls_per_s")),
-        _fmt(raw_p),
-        f"{raw_p / phys:.2f}x" if phys and raw_p else "-",
-        _fmt(cb.get("physics_steps_per_s")),
-        _fmt(cs),
-        _fmt(rop),
-        f"{phys / cs:.3f}" if phys and cs else "-",
-        f"{phys / rop:.3f}" if phys and rop else "-",
-        f"{comp:.0f}" if comp else "-",
-      )
-    )
+    comp = get("mjx", "compile_s")
+    line = [
+      task,
+      str(n),
+      _fmt(get("mjx", "control_steps_per_s")),
+      _fmt(phys),
+      _fmt(get("mjx", "primitive_calls_per_s")),
+      _fmt(raw_p),
+      _ratio(raw_p, phys, 2) + ("x" if raw_p and phys else ""),
+      _fmt(cs),
+      _fmt(rop),
+      _ratio(phys, cs),
+      _ratio(phys, rop),
+      f"{comp:.0f}" if comp else "-",
+    ]
+    if controlled:
+      mc, cc = get("mjx-controlled"), get("c")
+      line += [_fmt(mc), _fmt(cc), _ratio(cc, mc, 2)]
+    lines.append(tuple(line))
   widths = [max(len(line[i]) for line in lines) for i in range(len(head))]
   for i, line in enumerate(lines):
     print("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True)), file=file)
@@ -440,6 +519,12 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
     "(one thread; all threads, same batch)",
     file=file,
   )
+  if controlled:
+    print(
+      "MJX-ctl, C-cb: impedance-controlled physics only (no primitive logic), in MJX and in "
+      "MuJoCo C through jitted host callbacks (impjax.backend_c)",
+      file=file,
+    )
 
 
 def _batch_sizes(args) -> list[int]:
@@ -487,7 +572,7 @@ def run(args: argparse.Namespace) -> int:
     warnings.warn("XLA:CPU emitter guard failed: MJX on CPU is very slow", stacklevel=1)
   rows.append(_row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard))
 
-  backends = ["mjx", "c"] if args.backend == "all" else [args.backend]
+  controlled = args.backend in ("c", "all")
   configs = [(t, n) for t in tasks for n in sizes]
   bar = tqdm(configs, desc="bench", unit="cfg", file=sys.stderr)
   oom_from: dict[str, int] = {}
@@ -509,16 +594,15 @@ def run(args: argparse.Namespace) -> int:
     env, base, reset_s = envs[task]
     states = _tile(base, n)
     try:
-      for backend in backends:
-        bar.set_postfix_str(f"{task} x{n}: {backend} control/primitive")
-        if backend == "mjx":
-          r = bench_mjx(env, states, n, args)
-          r["reset_compile_s"] = reset_s
-        else:
-          from impjax import backend_c
-
-          r = bench_mjx(env, states, n, args, backend_env=backend_c.CBackendEnv(env))
-        rows.append(_row(task, backend, n, n_substeps=env.n_substeps, steps=args.steps, **r))
+      bar.set_postfix_str(f"{task} x{n}: mjx control/primitive")
+      r = bench_mjx(env, states, n, args)
+      r["reset_compile_s"] = reset_s
+      rows.append(_row(task, "mjx", n, n_substeps=env.n_substeps, steps=args.steps, **r))
+      if controlled:
+        for backend, name in (("mjx", "mjx-controlled"), ("c", "c")):
+          bar.set_postfix_str(f"{task} x{n}: {name}")
+          r = bench_controlled(env, states, n, args, backend)
+          rows.append(_row(task, name, n, n_substeps=env.n_substeps, steps=args.steps, **r))
       bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
       rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
       if not args.no_c:
@@ -536,7 +620,7 @@ def run(args: argparse.Namespace) -> int:
   c_step = {r["task"]: r["physics_steps_per_s"] for r in rows if r["backend"] == "mujoco-c"}
   lookup = {(r["task"], r["backend"], r["num_envs"]): r for r in rows}
   for r in rows:
-    if r["backend"] in ("mjx", "c") and r.get("physics_steps_per_s"):
+    if r["backend"] in ("mjx", "mjx-controlled", "c") and r.get("physics_steps_per_s"):
       ro = lookup.get((r["task"], "mujoco-c-rollout", r["num_envs"]))
       raw = lookup.get((r["task"], "mjx-raw", r["num_envs"]))
       if r["task"] in c_step:

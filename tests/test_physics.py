@@ -212,3 +212,75 @@ def test_impedance_rollout_matches_mujoco_c(physics_reach_env, mjx_reach_rollout
   assert np.linalg.norm(ee_c[-1] - REACH_GOAL) < 0.02
   assert np.linalg.norm(ee_c[0] - ee_c[-1]) > 0.1
   assert np.max(np.abs(k_c[-1] - k_c[0])) > 1.0
+
+
+def test_c_backend_matches_a_plain_c_loop(physics_reach_env):
+  """impjax.backend_c (callbacks inside jit/vmap/scan) == mj_step1/torque/mj_step2 in Python."""
+  from impjax.backend_c import CPhysics
+
+  env = physics_reach_env
+  m = env.mj_model
+  cp = CPhysics(env, nthread=2)
+  n, steps = 4, 2
+  rng = np.random.default_rng(5)
+  qpos = np.tile(m.qpos0, (n, 1))
+  qpos[:, env._arm_qpos] = HOME_QPOS + rng.uniform(-0.1, 0.1, (n, 7))
+  qpos[:, env._finger_qpos] = FINGER_OPEN
+  ctrl0 = np.zeros((n, m.nu))
+  state0 = cp.state_from_qpos_qvel(qpos, np.zeros((n, m.nv)), ctrl0)
+  pos0, _ = cp.qpos_qvel(state0)
+  d = mujoco.MjData(m)
+  setpoint = np.zeros((n, 3), np.float32)
+  for i in range(n):
+    d.qpos[:] = qpos[i]
+    mujoco.mj_kinematics(m, d)
+    setpoint[i] = d.site_xpos[env._site] + rng.uniform(-0.05, 0.05, 3)
+  yaw = rng.uniform(-0.3, 0.3, n).astype(np.float32)
+  k = rng.uniform(20, 280, (n, 4)).astype(np.float32)
+  grip = np.full(n, FINGER_OPEN, np.float32)
+
+  @jax.jit
+  def run(s):
+    def body(s, _):
+      s, energy, fmax = jax.vmap(cp.control_substeps)(s, setpoint, yaw, k, grip)
+      return s, (energy, fmax)
+
+    return jax.lax.scan(body, s, None, length=steps)
+
+  state, (energy, fmax) = run(jnp.asarray(state0))
+  got_qpos, got_qvel = cp.qpos_qvel(np.asarray(state))
+
+  torque_fn = jax.jit(lambda s, sp, y, kk: cp.torque(s, sp, y, kk))
+  jacp, jacr, full = np.zeros((3, m.nv)), np.zeros((3, m.nv)), np.zeros((m.nv, m.nv))
+  dof = env._arm_dof
+  for i in range(n):
+    mujoco.mj_resetData(m, d)
+    d.qpos[:] = qpos[i]
+    mujoco.mj_forward(m, d)
+    for _ in range(steps):
+      e_sum = 0.0  # energy of the last control step
+      for _ in range(env.n_substeps):
+        mujoco.mj_step1(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, env._site)
+        mujoco.mj_fullM(m, d, full)
+        readout = dict(
+          pos=d.site_xpos[env._site],
+          rot=d.site_xmat[env._site].reshape(3, 3),
+          jacp=jacp[:, dof],
+          jacr=jacr[:, dof],
+          mass=full[np.ix_(dof, dof)],
+          bias=d.qfrc_bias[dof],
+          q=d.qpos[env._arm_qpos],
+          qvel=d.qvel[dof],
+        )
+        readout = {key: jnp.asarray(v, jnp.float32) for key, v in readout.items()}
+        tau = np.asarray(torque_fn(readout, setpoint[i], yaw[i], k[i]), np.float64)
+        d.ctrl[env._arm_act] = tau
+        d.ctrl[env._finger_act] = FINGER_OPEN
+        mujoco.mj_step2(m, d)
+        e_sum += np.sum(np.abs(tau * d.qvel[dof])) * env.config.sim_dt
+    np.testing.assert_allclose(got_qpos[i], d.qpos, atol=1e-6)
+    np.testing.assert_allclose(got_qvel[i], d.qvel, atol=1e-4)
+    np.testing.assert_allclose(energy[-1, i], e_sum, rtol=1e-3)
+  assert np.all(np.asarray(fmax) == 0.0)  # the arm stays clear of the table
+  assert np.abs(got_qpos - pos0).max() > 1e-3  # and it did move
