@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from mujoco import mjx
 
@@ -67,12 +66,10 @@ class DoorEnv(PandaPrimitiveEnv):
     self._handle_q = m.joint("handle_hinge").qposadr[0]
     self._grip_site = m.site("handle_grip").id
     self._latch_eq = m.equality("latch").id
-    # Lever geometry (closed door, lever up): pivot in the panel frame, grip in the lever frame.
+    # Lever geometry: pivot in the panel frame, grip in the lever frame (the panel and lever
+    # bodies are unrotated in door.xml; tests check grip_point against the simulated site).
     self.pivot_local = np.array(m.body("handle").pos, np.float32)
     self.grip_local = np.array(m.site("handle_grip").pos, np.float32)
-    d = mujoco.MjData(m)
-    mujoco.mj_forward(m, d)
-    assert np.allclose(d.xquat[m.body("panel").id], [1, 0, 0, 0])
 
   # ---- geometry -------------------------------------------------------------------------------
   def grip_point(

@@ -218,7 +218,11 @@ def run(args: argparse.Namespace) -> int:
     print("impjax render: choose --policy or --scripted, not both", file=sys.stderr)
     return 2
   env = None if args.policy else envs_mjx.make(args.task)
-  env, policy = _policy(args, env)
+  try:
+    env, policy = _policy(args, env)
+  except FileNotFoundError as e:
+    print(f"impjax render: error: {e}", file=sys.stderr)
+    return 2
   camera = {"azimuth": args.azimuth, "elevation": args.elevation, "distance": args.distance}
   renderer = FrameRenderer(env, args.width, args.height, camera)
   keys = jax.random.split(jax.random.PRNGKey(args.seed), args.num_envs)

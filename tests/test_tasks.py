@@ -130,6 +130,9 @@ def test_reset_randomises_each_env(task):
   if task == "door":
     assert np.std(S._np(info["door_yaw"])) > 1e-2
     assert np.all(np.std(S._np(info["door_pos"]), axis=0) > 1e-3)
+    # The analytic grip point (used by the success test) is where the simulated lever is.
+    grip = S._np(h.initial.data.site_xpos[:, h.env._grip_site])
+    np.testing.assert_allclose(S._np(info["handle0"]), grip, atol=1e-4)
   if task == "wipe":
     markers = S._np(info["markers"])
     assert np.std(markers[:, 0, :2], axis=0).min() > 1e-2
@@ -171,6 +174,16 @@ def test_door_stays_shut_unless_the_latch_is_released():
   # The scripted solution turns the lever first, and the door opens.
   opened = S._np(h.scripted.data.qpos[:, env._hinge_q])
   assert np.mean(opened > door_task.DOOR_SUCCESS) >= 0.8
+
+
+def test_door_grip_point_matches_simulation():
+  """The analytic lever geometry the scripts and success use, on an opened door."""
+  h = harness("door")
+  s, env = h.scripted, h.env
+  hinge, lever = s.data.qpos[:, env._hinge_q], s.data.qpos[:, env._handle_q]
+  grip = jax.vmap(env.grip_point)(s.info["door_pos"], s.info["door_yaw"], hinge, lever)
+  # site_xpos comes from the last substep's kinematics, qpos is one integration later: 1 mm.
+  np.testing.assert_allclose(S._np(grip), S._np(s.data.site_xpos[:, env._grip_site]), atol=1e-3)
 
 
 def _arc(hinge: float):
