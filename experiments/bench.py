@@ -8,8 +8,9 @@ Per task and batch size, on the current JAX device:
 - ``mujoco-c`` (one env, one thread, an ``mj_step`` loop) and ``mujoco-c-rollout``
   (``mujoco.rollout`` over the batch, ``nthread = os.cpu_count()``): raw physics on the same
   ``env.mj_model``, the CPU baseline;
-- ``c`` (``--backend c`` or ``all``): the env's controller with MuJoCo C physics through a
-  jitted host callback (:mod:`impjax.backend_c`), control and physics steps/s.
+- ``mjx-controlled`` and ``c`` (``--backend c``): the impedance-controlled physics alone (no
+  primitive logic), in MJX and in MuJoCo C through jitted host callbacks
+  (:mod:`impjax.backend_c`), same controller function: does the C backend pay?
 Raw physics runs from the envs' reset states under a constant gravity-compensation torque, so
 the arm hovers as under the controller and MuJoCo C sees the contacts it would see in the task.
 MJX cost does not depend on the state (every branch is computed), so batches are tiled from 8
@@ -70,11 +71,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--max-envs", type=int, default=None, help="cap the batch sizes of --all")
   parser.add_argument(
     "--backend",
-    choices=("mjx", "c", "all"),
+    choices=("mjx", "c"),
     default="mjx",
-    help="'mjx': the env (default); 'c': also time the impedance-controlled physics alone in "
-    "MJX ('mjx-controlled') and in MuJoCo C through jitted host callbacks "
-    "(impjax.backend_c, row 'c'); 'all' = both",
+    help="'mjx': time the env (default); 'c': also time the impedance-controlled physics "
+    "alone, in MJX (row 'mjx-controlled') and in MuJoCo C through jitted host callbacks "
+    "(impjax.backend_c, row 'c'), to see whether the C backend pays",
   )
   parser.add_argument("--no-primitive", action="store_true", help="skip primitive calls/s")
   parser.add_argument("--no-c", action="store_true", help="skip the MuJoCo C baselines")
@@ -572,7 +573,7 @@ def run(args: argparse.Namespace) -> int:
     warnings.warn("XLA:CPU emitter guard failed: MJX on CPU is very slow", stacklevel=1)
   rows.append(_row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard))
 
-  controlled = args.backend in ("c", "all")
+  controlled = args.backend == "c"
   configs = [(t, n) for t in tasks for n in sizes]
   bar = tqdm(configs, desc="bench", unit="cfg", file=sys.stderr)
   oom_from: dict[str, int] = {}
@@ -627,7 +628,7 @@ def run(args: argparse.Namespace) -> int:
         r["ratio_vs_c_mj_step"] = r["physics_steps_per_s"] / c_step[r["task"]]
       if ro:
         r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
-      if raw:
+      if raw and r["backend"] != "c":  # MJX with vs without the controller
         r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
 
   print()
