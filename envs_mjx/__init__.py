@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 import contextlib
+import importlib
 import io
+from typing import Any
 
 from impjax import _xla_flags  # noqa: F401  (before JAX initialises a backend)
 

@@ -37,7 +37,6 @@ from impjax.primitives import (
   POSITION_PARAM_DIM,
   PRIMITIVE_NAMES,
   PrimitiveConfig,
-  PrimitiveState,
   primitive_command,
   reach_point,
   start_primitive,
@@ -162,7 +161,11 @@ class PandaPrimitiveEnv:
     self._arm_act = np.array([names.index(f"tau{i}") for i in range(1, 8)])
     self._finger_act = np.array([i for i, n in enumerate(names) if n.startswith("finger")], int)
     self._finger_qpos = np.array(
-      [mj_model.joint(f"finger_joint{i}").qposadr[0] for i in (1, 2) if self._has_joint(f"finger_joint{i}")],
+      [
+        mj_model.joint(f"finger_joint{i}").qposadr[0]
+        for i in (1, 2)
+        if self._has_joint(f"finger_joint{i}")
+      ],
       int,
     )
     self._robot_geoms = np.array(
@@ -186,7 +189,9 @@ class PandaPrimitiveEnv:
   def _post_init(self) -> None:
     pass
 
-  def _reset_task(self, rng: jax.Array, qpos: jax.Array, table_z: jax.Array) -> tuple[jax.Array, dict]:
+  def _reset_task(
+    self, rng: jax.Array, qpos: jax.Array, table_z: jax.Array
+  ) -> tuple[jax.Array, dict]:
     """Places objects; returns qpos and task info."""
     raise NotImplementedError
 
@@ -278,7 +283,9 @@ class PandaPrimitiveEnv:
   def reset(self, rng: jax.Array) -> State:
     cfg = self.config
     rng, k_fric, k_h, k_q, k_task = jax.random.split(rng, 5)
-    table_friction = jax.random.uniform(k_fric, (), minval=cfg.table_friction[0], maxval=cfg.table_friction[1])
+    table_friction = jax.random.uniform(
+      k_fric, (), minval=cfg.table_friction[0], maxval=cfg.table_friction[1]
+    )
     table_dz = jax.random.uniform(k_h, (), minval=cfg.table_height[0], maxval=cfg.table_height[1])
     table_z = 0.8 + table_dz
     qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
@@ -325,7 +332,9 @@ class PandaPrimitiveEnv:
       "num_primitives": jnp.zeros(()),
     }
     obs = self._obs(data, info)
-    return State(data=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics, info=info)
+    return State(
+      data=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics, info=info
+    )
 
   # ---- observation ----------------------------------------------------------------------------
   def _obs(self, data: mjx.Data, info: dict) -> jax.Array:
@@ -370,14 +379,20 @@ class PandaPrimitiveEnv:
 
   _aff_exempt: tuple[int, ...] = (0, 5, 6)  # atomic, open, close always score 1
 
-  def primitive_affordance(self, data: mjx.Data, info: dict, prim_id, params, stiffness) -> jax.Array:
+  def primitive_affordance(
+    self, data: mjx.Data, info: dict, prim_id, params, stiffness
+  ) -> jax.Array:
     cfg = self.config
     points, mask, tau = self.keypoints(data, info)
     point = reach_point(prim_id, params, cfg.primitives)
-    a_pos = affordance.position_affordance(point, points[prim_id], mask[prim_id], tau[prim_id], cfg.aff_scale)
+    a_pos = affordance.position_affordance(
+      point, points[prim_id], mask[prim_id], tau[prim_id], cfg.aff_scale
+    )
     if self.method.coupling:
       ctrl = cfg.controller
-      a_k = affordance.stiffness_affordance(stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale)
+      a_k = affordance.stiffness_affordance(
+        stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
+      )
       a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight)
     else:
       a = a_pos
@@ -421,11 +436,15 @@ class PandaPrimitiveEnv:
     if interpolate:
       setpoint = interpolate_setpoint(info["setpoint"], waypoint, ctrl_cfg.max_pos_step)
       dyaw = wrap_angle(command.yaw - info["setpoint_yaw"])
-      setpoint_yaw = info["setpoint_yaw"] + jnp.clip(dyaw, -ctrl_cfg.max_yaw_step, ctrl_cfg.max_yaw_step)
+      setpoint_yaw = info["setpoint_yaw"] + jnp.clip(
+        dyaw, -ctrl_cfg.max_yaw_step, ctrl_cfg.max_yaw_step
+      )
     else:
       setpoint, setpoint_yaw = waypoint, command.yaw
     info["setpoint"], info["setpoint_yaw"] = setpoint, setpoint_yaw
-    info["gripper_closed"] = jnp.where(command.gripper > 0, 1.0, jnp.where(command.gripper < 0, 0.0, info["gripper_closed"]))
+    info["gripper_closed"] = jnp.where(
+      command.gripper > 0, 1.0, jnp.where(command.gripper < 0, 0.0, info["gripper_closed"])
+    )
 
     # Physics substeps with the impedance controller on fresh kinematics.
     grip_rate = cfg.gripper_speed * cfg.sim_dt
@@ -459,7 +478,9 @@ class PandaPrimitiveEnv:
 
     # Adaptive stiffness from this control step's feedback error and consumed energy.
     pos2, rot2 = self.ee_pose(new_data)
-    error = jnp.concatenate([setpoint - pos2, jnp.atleast_1d(wrap_angle(setpoint_yaw - yaw_of(rot2)))])
+    error = jnp.concatenate(
+      [setpoint - pos2, jnp.atleast_1d(wrap_angle(setpoint_yaw - yaw_of(rot2)))]
+    )
     if ctrl_cfg.adaptive and self.method.adaptive:
       info["stiffness"] = adaptive_stiffness_step(
         info["stiffness"],
@@ -486,7 +507,9 @@ class PandaPrimitiveEnv:
     env_reward, success, task_info = self._task_reward(new_data, info)
     info.update(task_info)
     info["last_reward"] = env_reward
-    reward = env_reward * cfg.reward_scale + affordance.affordance_penalty(info["affordance"], cfg.aff_penalty)
+    reward = env_reward * cfg.reward_scale + affordance.affordance_penalty(
+      info["affordance"], cfg.aff_penalty
+    )
     metrics["success"] = jnp.maximum(metrics["success"], success)
     metrics["max_contact_force"] = jnp.maximum(metrics["max_contact_force"], fmax)
     metrics["unstable"] = jnp.maximum(metrics["unstable"], 1.0 - stable)

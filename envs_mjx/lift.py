@@ -7,7 +7,6 @@ height (0.20 m) is five times MAPLE's (0.04 m): ``(1 - tanh(10 d)) + 0.25 graspe
 
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 from mujoco import mjx

@@ -8,7 +8,7 @@ MJX and in MuJoCo C.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp

@@ -48,7 +48,9 @@ def evaluate_run(run_dir: str, episodes: int, seed: int = 12345, deterministic: 
   success = np.asarray(out["success"]) > 0.5
   forces = metrics.max_force_stats(out["max_contact_force"], success)
   seqs = [
-    [int(p) for p in row if p >= 0] for row, ok in zip(out["primitive_sequence"], success) if ok
+    [int(p) for p in row if p >= 0]
+    for row, ok in zip(out["primitive_sequence"], success, strict=True)
+    if ok
   ]
   atomic = [i for i, n in enumerate(env.primitive_names) if n == "atomic"]
   names = env.primitive_names

@@ -30,7 +30,10 @@ NUM_STIFFNESS = 4  # (Kx, Ky, Kz, Kpsi)
 class PrimitiveConfig:
   """Bounds and thresholds (MAPLE's train.py defaults; tasks override)."""
 
-  xyz_bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((-0.30, -0.30, 0.80), (0.15, 0.30, 0.95))
+  xyz_bounds: tuple[tuple[float, ...], tuple[float, ...]] = (
+    (-0.30, -0.30, 0.80),
+    (0.15, 0.30, 0.95),
+  )
   grasp_push_xyz_bounds: tuple[tuple[float, ...], tuple[float, ...]] = (
     (-0.30, -0.30, 0.80),
     (0.15, 0.30, 0.85),
