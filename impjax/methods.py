@@ -32,6 +32,4 @@ def get_method(name: str) -> MethodConfig:
   try:
     return METHODS[name]
   except KeyError:
-    raise ValueError(
-      f"unknown method {name!r}; valid methods: {', '.join(METHODS)}"
-    ) from None
+    raise ValueError(f"unknown method {name!r}; valid methods: {', '.join(METHODS)}") from None
