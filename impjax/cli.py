@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
   if argv is not None:
     sys.argv = [sys.argv[0], *argv]
   parser, modules = build_parser()
-  args = parser.parse_args(sys.argv[1:] if len(sys.argv) > 1 else ["train"])
+  args = parser.parse_args(sys.argv[1:])
   if args.verb is None:
     parser.print_help()
     return 2
