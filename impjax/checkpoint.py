@@ -61,9 +61,7 @@ def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
 
 def _fill_empty(tree: Any) -> Any:
   """Orbax refuses zero-size arrays: store a one-element placeholder of the same dtype."""
-  return jax.tree.map(
-    lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree
-  )
+  return jax.tree.map(lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree)
 
 
 def write_config(run_dir: str, config: dict) -> None:
