@@ -16,11 +16,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from flax import struct
 from mujoco import mjx
 
 from envs_mjx import physics
 from impjax import affordance
+from impjax.agents.types import State
 from impjax.control import (
   ControllerConfig,
   adaptive_stiffness_step,
@@ -48,18 +48,6 @@ TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 # robosuite's Panda initial posture: EE at about (-0.10, 0, 1.00), gripper pointing down.
 HOME_QPOS = np.array([0.0, np.pi / 16, 0.0, -np.pi / 2 - np.pi / 3, 0.0, np.pi - 0.2, np.pi / 4])
 FINGER_OPEN = 0.04
-
-
-@struct.dataclass
-class State:
-  """Brax/Playground-style env state."""
-
-  data: mjx.Data
-  obs: jax.Array
-  reward: jax.Array
-  done: jax.Array
-  metrics: dict[str, jax.Array]
-  info: dict[str, Any]
 
 
 @dataclasses.dataclass(frozen=True)

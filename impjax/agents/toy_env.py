@@ -16,21 +16,11 @@ reset): the rewarded band is `tolerance * (1 + beta)` wide and a hit pays
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
-import flax.struct
 import jax
 import jax.numpy as jnp
 
-
-@flax.struct.dataclass
-class State:
-  data: dict[str, jax.Array]
-  obs: jax.Array
-  reward: jax.Array
-  done: jax.Array
-  metrics: dict[str, jax.Array]
-  info: dict[str, Any]
+from impjax.agents.types import State
 
 
 @dataclasses.dataclass(frozen=True)

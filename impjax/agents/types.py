@@ -9,6 +9,21 @@ import jax
 
 
 @flax.struct.dataclass
+class State:
+  """Brax/Playground-style env state, shared by the MJX tasks and the toy env.
+
+  `data` is the env's physics state (an `mjx.Data` for the MJX tasks).
+  """
+
+  data: Any
+  obs: jax.Array
+  reward: jax.Array
+  done: jax.Array
+  metrics: dict[str, jax.Array]
+  info: dict[str, Any]
+
+
+@flax.struct.dataclass
 class Transition:
   """One primitive call: decision obs, MAPLE action, primitive reward, obs after it.
 
