@@ -48,6 +48,7 @@ TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 # robosuite's Panda initial posture: EE at about (-0.10, 0, 1.00), gripper pointing down.
 HOME_QPOS = np.array([0.0, np.pi / 16, 0.0, -np.pi / 2 - np.pi / 3, 0.0, np.pi - 0.2, np.pi / 4])
 FINGER_OPEN = 0.04
+BACKENDS = ("mjx", "c")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +73,10 @@ class TaskConfig:
   table_height: tuple[float, float] = (-0.02, 0.02)  # offset from 0.80 m
   init_qpos_noise: float = 0.05  # rad, uniform per arm joint: moves the initial EE position
   max_qvel: float = 100.0  # beyond this the physics is declared unstable
+  # Physics of control_step: "mjx" (MJX, any device) or "c" (MuJoCo C through jitted host
+  # callbacks, impjax.backend_c: faster on CPU from ~64 envs; no autodiff).
+  backend: str = "mjx"
+  c_nthread: int = 1  # host threads of the "c" backend's callbacks
   controller: ControllerConfig = ControllerConfig()
   primitives: PrimitiveConfig = PrimitiveConfig()
 
@@ -110,9 +115,14 @@ class PandaPrimitiveEnv:
   # Per-env settings in ``info`` (the adaptive gains, reset from the config): trainers may set
   # them after reset (e.g. a beta/gamma sweep) and their auto-resets keep them.
   persistent_info_keys: tuple[str, ...] = ("beta", "gamma")
+  # mjx.Model fields that ``randomized_model`` changes per env: the "c" backend writes them
+  # into its C model before each env's step (tasks that randomise more fields extend this).
+  randomized_model_fields: tuple[str, ...] = ("geom_pos", "geom_friction")
 
   def __init__(self, config: TaskConfig):
     self.config = config
+    if config.backend not in BACKENDS:
+      raise ValueError(f"unknown backend {config.backend!r}; valid backends: {', '.join(BACKENDS)}")
     self.method: MethodConfig = get_method(config.method)
     for s in config.skills:
       if s not in PRIMITIVE_NAMES:
@@ -171,6 +181,13 @@ class PandaPrimitiveEnv:
     self.primitive_names = tuple(config.skills)
     self._max_calls = int(max(config.primitives.max_calls[i] for i in self._skill_ids))
     self._post_init()
+    self._c_physics = None
+    if config.backend == "c":
+      from impjax.backend_c import CPhysics
+
+      self._c_physics = CPhysics(
+        self, nthread=config.c_nthread, model_fields=self.randomized_model_fields
+      )
     self.observation_size = int(jax.eval_shape(self.reset, jax.random.PRNGKey(0)).obs.shape[-1])
 
   # ---- task hooks -----------------------------------------------------------------------------
@@ -319,6 +336,8 @@ class PandaPrimitiveEnv:
       "clipped_params": jnp.zeros(()),
       "num_primitives": jnp.zeros(()),
     }
+    if self._c_physics is not None:
+      info["c_state"] = self._c_physics.init_state(data.qpos, data.qvel, data.ctrl)
     obs = self._obs(data, info)
     return State(
       data=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics, info=info
@@ -451,13 +470,22 @@ class PandaPrimitiveEnv:
       fmax = jnp.maximum(fmax, self.interaction_force(d))
       return (d, grip, energy, fmax), None
 
-    carry0 = (data, info["gripper_ctrl"], jnp.zeros(()), jnp.zeros(()))
-    (new_data, grip, energy, fmax), _ = jax.lax.scan(substep, carry0, None, length=self.n_substeps)
+    if self._c_physics is None:
+      carry0 = (data, info["gripper_ctrl"], jnp.zeros(()), jnp.zeros(()))
+      (new_data, grip, energy, fmax), _ = jax.lax.scan(
+        substep, carry0, None, length=self.n_substeps
+      )
+    else:
+      new_data, grip, energy, fmax, c_state = self._c_control_physics(
+        m, data, info, command.gripper * grip_rate
+      )
 
     # Instability guard: keep the last good data, end the episode, never propagate NaN.
     finite = jnp.all(jnp.isfinite(new_data.qpos)) & jnp.all(jnp.isfinite(new_data.qvel))
     stable = finite & jnp.all(jnp.abs(new_data.qvel) < cfg.max_qvel)
     new_data = jax.tree.map(lambda a, b: jnp.where(stable, a, b), new_data, data)
+    if self._c_physics is not None:
+      info["c_state"] = jnp.where(stable, c_state, info["c_state"])
     fmax = jnp.where(stable, fmax, 0.0)
     energy = jnp.where(stable, energy, 0.0)
     info["gripper_ctrl"] = grip
@@ -510,6 +538,35 @@ class PandaPrimitiveEnv:
       metrics=metrics,
       info=info,
     )
+
+  def _c_control_physics(
+    self, m: mjx.Model, data: mjx.Data, info: dict, grip_step: jax.Array
+  ) -> tuple[mjx.Data, jax.Array, jax.Array, jax.Array, jax.Array]:
+    """The substeps of ``control_step`` in MuJoCo C (backend "c").
+
+    Same controller, gripper ramp, energy and contact force as the MJX scan; then one
+    ``mjx.forward`` of the C qpos/qvel builds the data the tasks read (obs, reward, contacts and
+    efc forces as MJX computes them). Returns (data, grip, energy, fmax, c_state).
+    """
+    fields = {f: getattr(m, f) for f in self.randomized_model_fields}
+    out = self._c_physics.env_substeps(
+      info["c_state"],
+      info["setpoint"],
+      info["setpoint_yaw"],
+      info["stiffness"],
+      info["gripper_ctrl"],
+      grip_step,
+      eq_active=data.eq_active,
+      fields=fields,
+    )
+    new_data = data.replace(
+      qpos=out["qpos"],
+      qvel=out["qvel"],
+      ctrl=out["ctrl"],
+      time=data.time + self.n_substeps * self.config.sim_dt,
+    )
+    new_data = mjx.forward(m, new_data)
+    return new_data, out["grip"], out["energy"], out["fmax"], out["state"]
 
   def step(self, state: State, action: jax.Array) -> State:
     """One whole primitive call (up to the longest primitive's call limit of control steps)."""

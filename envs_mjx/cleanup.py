@@ -55,6 +55,7 @@ def _yaw_quat(yaw: jax.Array) -> jax.Array:
 class CleanupEnv(PandaPrimitiveEnv):
   xml_name = "cleanup.xml"
   force_geom_names = ("table_top", "jello", *BIN_GEOMS[1:])
+  randomized_model_fields = (*PandaPrimitiveEnv.randomized_model_fields, "site_pos")
 
   def _post_init(self) -> None:
     m = self._mj_model

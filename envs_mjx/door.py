@@ -58,6 +58,7 @@ class DoorEnv(PandaPrimitiveEnv):
   xml_name = "door.xml"
   force_geom_names = ("table_top", "handle_bar", "panel")
   _aff_exempt = (0, 1, 5, 6)  # MAPLE Door: reach keypoints None (no penalty)
+  randomized_model_fields = (*PandaPrimitiveEnv.randomized_model_fields, "body_pos", "body_quat")
 
   def _post_init(self) -> None:
     m = self._mj_model

@@ -18,13 +18,24 @@ in, state out), so the functions vmap, scan and jit like any other; there is no 
 each callback is a host round-trip. ``mj_step1`` runs twice per substep (once in ``sense``,
 once inside ``mj_step``): the price of keeping no hidden per-env state on the host.
 
-Scope: this module provides the controlled physics (substeps with the controller). Plugging it
-into ``PandaPrimitiveEnv.control_step`` would need a physics hook there; ``impjax bench
---backend c`` times it against the same loop in MJX.
+The state spec (``mjSTATE_INTEGRATION``) includes ``mjSTATE_WARMSTART``: every env's solver
+warmstart travels in its own state, so no env's warmstart leaks into another's step and results
+do not depend on batch order. Per-env model fields (``model_fields``: the env's randomised
+``geom_pos``, ``geom_friction``, ...) and ``eq_active`` are callback inputs too, written into
+the C model / data before each env's step (one model copy per host thread).
+
+In the env: ``envs_mjx.make(task, backend="c")`` runs the physics of every control step here
+(:meth:`CPhysics.env_substeps`, with the env's per-substep gripper ramp) and builds the
+``mjx.Data`` the tasks read with one ``mjx.forward`` of the C state's qpos/qvel; the per-env C
+state lives in ``state.info["c_state"]``. ``impjax bench --backend c`` times both the controlled
+physics alone and the env's ``control_step`` against MJX. A C step that MuJoCo flags as
+unstable (bad qpos/qvel/qacc: MuJoCo C would silently reset the data) comes back as NaN, so the
+env's instability guard sees it.
 """
 
 from __future__ import annotations
 
+import copy
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -36,7 +47,18 @@ import numpy as np
 
 from impjax.control import consumed_energy, operational_space_torque, yaw_of, yaw_rotation
 
-STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # includes mjSTATE_WARMSTART and EQ_ACTIVE
+# Warnings after which MuJoCo C resets the data instead of stepping (reported as NaN here).
+_BAD_WARNINGS = np.array(
+  [
+    int(w)
+    for w in (
+      mujoco.mjtWarning.mjWARN_BADQPOS,
+      mujoco.mjtWarning.mjWARN_BADQVEL,
+      mujoco.mjtWarning.mjWARN_BADQACC,
+    )
+  ]
+)
 
 
 class CPhysics:
@@ -46,16 +68,30 @@ class CPhysics:
     env: the MJX env whose ``mj_model``, controller config and index tables are used.
     nthread: host threads per callback (envs split in chunks). Default 1: the per-env loop is
       Python-bound (GIL), and on a 2-core machine 2 threads measured 2-3x slower than 1.
+    model_fields: ``MjModel`` field names that vary per env (the env's randomised model); the
+      callbacks then take their per-env values (``fields`` of :meth:`env_substeps`) and write
+      them into the thread's C model before stepping each env.
   """
 
-  def __init__(self, env: Any, nthread: int = 1):
-    from envs_mjx.base import HOME_QPOS, TORQUE_LIMIT
+  def __init__(self, env: Any, nthread: int = 1, model_fields: tuple[str, ...] = ()):
+    from envs_mjx.base import FINGER_OPEN, HOME_QPOS, TORQUE_LIMIT
 
     self.env = env
     self.model = env.mj_model
     m = self.model
     self.nthread = max(1, int(nthread))
-    self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
+    self.model_fields = tuple(model_fields)
+    # Per-thread model copies: per-env fields are written into them, and env.mj_model stays
+    # untouched for everyone else (renderer, MuJoCo C baselines).
+    self._models = [copy.deepcopy(m) for _ in range(self.nthread)]
+    if "geom_pos" in self.model_fields:
+      # The midphase's per-body BVH boxes are built at compile time from geom_pos; moved geoms
+      # (the table, the bin walls) could fall outside them. Plain pair tests instead, as MJX.
+      for mt in self._models:
+        mt.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+    self._datas = [mujoco.MjData(mt) for mt in self._models]
+    self._views = [[getattr(mt, f) for f in self.model_fields] for mt in self._models]
+    self._warnings = [d.warning.number for d in self._datas]  # live views of the counters
     self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
     # XLA may run independent callbacks concurrently; they share the MjData scratch pool.
     self._lock = threading.Lock()
@@ -73,6 +109,7 @@ class CPhysics:
     self._mass_idx = np.ix_(self.arm_dof, self.arm_dof)
     self.posture = np.asarray(HOME_QPOS, np.float32)
     self.torque_limit = np.asarray(TORQUE_LIMIT, np.float32)
+    self.finger_open = float(FINGER_OPEN)
     self.n_substeps = env.n_substeps
     self.sim_dt = env.config.sim_dt
     n = len(self.arm_dof)
@@ -94,7 +131,7 @@ class CPhysics:
   ) -> np.ndarray:
     """(B, nq), (B, nv), (B, nu) -> (B, 2 * nstate) uint32 C states (after ``mj_forward``)."""
     qpos, qvel, ctrl = (np.atleast_2d(np.asarray(x, np.float64)) for x in (qpos, qvel, ctrl))
-    m, d = self.model, self._datas[0]
+    m, d = self.model, mujoco.MjData(self.model)  # own scratch: may run beside a callback
     out = np.zeros((qpos.shape[0], self.nstate))
     for i in range(qpos.shape[0]):
       mujoco.mj_resetData(m, d)
@@ -111,30 +148,57 @@ class CPhysics:
 
   # ---- host callbacks ---------------------------------------------------------------------------
   def _map(self, fn, batch: int) -> None:
-    """Runs ``fn(data, start, stop)`` over contiguous chunks of the batch, one per thread."""
+    """Runs ``fn(thread, start, stop)`` over contiguous chunks of the batch, one per thread."""
     with self._lock:
       if self._pool is None or batch < 2 * self.nthread:
-        fn(self._datas[0], 0, batch)
+        fn(0, 0, batch)
         return
       bounds = np.linspace(0, batch, self.nthread + 1).astype(int)
-      futures = [
-        self._pool.submit(fn, self._datas[t], bounds[t], bounds[t + 1]) for t in range(self.nthread)
-      ]
+      futures = [self._pool.submit(fn, t, bounds[t], bounds[t + 1]) for t in range(self.nthread)]
       for f in futures:
         f.result()
 
-  def _sense_host(self, state: np.ndarray) -> dict[str, np.ndarray]:
+  @staticmethod
+  def _flat(x: np.ndarray | None, lead: tuple[int, ...], dtype=None) -> np.ndarray | None:
+    """Host input -> (B, ...) with the batch dims of ``lead`` merged (broadcast_all)."""
+    if x is None:
+      return None
+    x = np.asarray(x, dtype)
+    return x.reshape(int(np.prod(lead, dtype=int)), *x.shape[len(lead) :])
+
+  def _load(self, t: int, i: int, states, eq, fields) -> mujoco.MjData:
+    """Env ``i`` into thread ``t``'s model and data: its model fields, state and eq_active."""
+    m, d = self._models[t], self._datas[t]
+    for view, f in zip(self._views[t], fields, strict=True):
+      view[...] = f[i]
+    mujoco.mj_setState(m, d, states[i], STATE_SPEC)
+    if eq is not None:
+      d.eq_active[:] = eq[i]
+    return d
+
+  def _init_host(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    lead = qpos.shape[:-1]
+    out = self.state_from_qpos_qvel(
+      qpos.reshape(-1, qpos.shape[-1]), qvel.reshape(-1, qvel.shape[-1]),
+      ctrl.reshape(-1, ctrl.shape[-1]),
+    )  # fmt: skip
+    return out.reshape(*lead, out.shape[-1])
+
+  def _sense_host(self, state: np.ndarray, eq=None, *fields) -> dict[str, np.ndarray]:
     lead = state.shape[:-1]
-    states = np.ascontiguousarray(state.reshape(-1, state.shape[-1])).view(np.float64)
+    states = np.ascontiguousarray(self._flat(state, lead)).view(np.float64)
+    eq = self._flat(eq, lead, np.uint8)
+    fields = [self._flat(f, lead, np.float64) for f in fields]
     b = states.shape[0]
     out = {k: np.zeros((b, *v.shape), np.float32) for k, v in self._sense_shapes.items()}
-    m, dof = self.model, self.arm_dof
+    dof = self.arm_dof
 
-    def work(d, lo, hi):
+    def work(t, lo, hi):
+      m = self._models[t]
       jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
       full = np.zeros((m.nv, m.nv))
       for i in range(lo, hi):
-        mujoco.mj_setState(m, d, states[i], STATE_SPEC)
+        d = self._load(t, i, states, eq, fields)
         mujoco.mj_step1(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, self.site)
         mujoco.mj_fullM(m, d, full)
@@ -150,24 +214,34 @@ class CPhysics:
     self._map(work, b)
     return {k: v.reshape(*lead, *v.shape[1:]) for k, v in out.items()}
 
-  def _act_host(self, state: np.ndarray, ctrl: np.ndarray) -> tuple[np.ndarray, ...]:
+  def _act_host(self, state: np.ndarray, ctrl: np.ndarray, eq=None, *fields) -> tuple:
     lead = state.shape[:-1]
-    states = np.ascontiguousarray(state.reshape(-1, state.shape[-1])).view(np.float64)
-    ctrls = np.asarray(ctrl, np.float64).reshape(-1, ctrl.shape[-1])
+    states = np.ascontiguousarray(self._flat(state, lead)).view(np.float64)
+    ctrls = self._flat(ctrl, lead, np.float64)
+    eq = self._flat(eq, lead, np.uint8)
+    fields = [self._flat(f, lead, np.float64) for f in fields]
     b = states.shape[0]
+    m0 = self.model
     new = np.zeros_like(states)
-    qvel = np.zeros((b, len(self.arm_dof)), np.float32)
+    qpos = np.zeros((b, m0.nq), np.float32)
+    qvel = np.zeros((b, m0.nv), np.float32)
     force = np.zeros((b,), np.float32)
-    m = self.model
 
-    def work(d, lo, hi):
+    def work(t, lo, hi):
+      m, warn = self._models[t], self._warnings[t]
       f6 = np.zeros(6)
       for i in range(lo, hi):
-        mujoco.mj_setState(m, d, states[i], STATE_SPEC)
+        d = self._load(t, i, states, eq, fields)
         d.ctrl[:] = ctrls[i]
+        bad = warn[_BAD_WARNINGS].sum()
         mujoco.mj_step(m, d)
         mujoco.mj_getState(m, d, new[i], STATE_SPEC)
-        qvel[i] = d.qvel[self.arm_dof]
+        if warn[_BAD_WARNINGS].sum() != bad:
+          # MuJoCo reset this env's data: report NaN so the env's guard ends the episode.
+          new[i, 1 : 1 + m.nq + m.nv] = np.nan
+          qpos[i], qvel[i] = np.nan, np.nan
+          continue
+        qpos[i], qvel[i] = d.qpos, d.qvel
         if d.ncon:
           g = d.contact.geom
           r, f = self._is_robot[g], self._is_force[g]
@@ -178,22 +252,52 @@ class CPhysics:
           force[i] = total
 
     self._map(work, b)
-    return new.view(np.uint32).reshape(*lead, -1), qvel.reshape(*lead, -1), force.reshape(lead)
+    return (
+      new.view(np.uint32).reshape(*lead, -1),
+      qpos.reshape(*lead, -1),
+      qvel.reshape(*lead, -1),
+      force.reshape(lead),
+    )
 
   # ---- JAX side ---------------------------------------------------------------------------------
-  def sense(self, state: jax.Array) -> dict[str, jax.Array]:
+  def _extras(self, eq_active, fields) -> list[jax.Array]:
+    """Callback inputs after the state: ``[eq_active, *model fields]`` (or none)."""
+    if fields is None:
+      fields = {}
+    if set(fields) != set(self.model_fields):
+      raise ValueError(f"fields {sorted(fields)} != model_fields {sorted(self.model_fields)}")
+    if not self.model_fields and eq_active is None:
+      return []
+    if eq_active is None:
+      eq_active = jnp.asarray(self.model.eq_active0)
+    return [eq_active.astype(jnp.uint8), *(fields[f] for f in self.model_fields)]
+
+  def init_state(self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array) -> jax.Array:
+    """A C state from MJX qpos/qvel/ctrl, inside ``jit``/``vmap`` (the env's reset)."""
+    shape = jax.ShapeDtypeStruct((2 * self.nstate,), jnp.uint32)
+    return jax.pure_callback(self._init_host, shape, qpos, qvel, ctrl, vmap_method="broadcast_all")
+
+  def sense(self, state: jax.Array, eq_active=None, fields=None) -> dict[str, jax.Array]:
+    extras = self._extras(eq_active, fields)
     return jax.pure_callback(
-      self._sense_host, self._sense_shapes, state, vmap_method="broadcast_all"
+      self._sense_host, self._sense_shapes, state, *extras, vmap_method="broadcast_all"
     )
 
-  def act(self, state: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    n = len(self.arm_dof)
+  def act(
+    self, state: jax.Array, ctrl: jax.Array, eq_active=None, fields=None
+  ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """``mj_step`` with ``ctrl``: (next state, qpos, qvel, robot-environment contact force)."""
+    m = self.model
     shapes = (
       jax.ShapeDtypeStruct(state.shape, jnp.uint32),
-      jax.ShapeDtypeStruct((n,), jnp.float32),
+      jax.ShapeDtypeStruct((m.nq,), jnp.float32),
+      jax.ShapeDtypeStruct((m.nv,), jnp.float32),
       jax.ShapeDtypeStruct((), jnp.float32),
     )
-    return jax.pure_callback(self._act_host, shapes, state, ctrl, vmap_method="broadcast_all")
+    extras = self._extras(eq_active, fields)
+    return jax.pure_callback(
+      self._act_host, shapes, state, ctrl, *extras, vmap_method="broadcast_all"
+    )
 
   def torque(self, s: dict[str, jax.Array], setpoint, setpoint_yaw, stiffness) -> jax.Array:
     """The env's impedance law (``PandaPrimitiveEnv.arm_torque``) on the C readouts."""
@@ -217,18 +321,54 @@ class CPhysics:
       torque_limit=jnp.asarray(self.torque_limit),
     )
 
-  def substep(self, state, setpoint, setpoint_yaw, stiffness, grip) -> tuple[jax.Array, ...]:
-    """One controlled physics substep; returns (state, arm torque, arm qvel, contact force)."""
-    tau = self.torque(self.sense(state), setpoint, setpoint_yaw, stiffness)
+  def substep(
+    self, state, setpoint, setpoint_yaw, stiffness, grip, eq_active=None, fields=None
+  ) -> tuple[jax.Array, ...]:
+    """One controlled physics substep; returns (state, ctrl, qpos, qvel, contact force)."""
+    tau = self.torque(self.sense(state, eq_active, fields), setpoint, setpoint_yaw, stiffness)
     ctrl = jnp.zeros(self.model.nu).at[self.arm_act].set(tau).at[self.finger_act].set(grip)
-    state, qvel, force = self.act(state, ctrl)
-    return state, tau, qvel, force
+    state, qpos, qvel, force = self.act(state, ctrl, eq_active, fields)
+    return state, ctrl, qpos, qvel, force
+
+  def env_substeps(
+    self, state: jax.Array, setpoint: jax.Array, setpoint_yaw: jax.Array, stiffness: jax.Array,
+    grip: jax.Array, grip_step: jax.Array | float = 0.0, eq_active: jax.Array | None = None,
+    fields: dict[str, jax.Array] | None = None,
+  ) -> dict[str, jax.Array]:  # fmt: skip
+    """``n_substeps`` controlled substeps: the physics of one env control step.
+
+    The gripper ramps as in the MJX env: every substep ``grip = clip(grip - grip_step, 0,
+    FINGER_OPEN)`` before the controller runs. Returns ``state``, the last substep's ``qpos``,
+    ``qvel`` and ``ctrl``, the final ``grip``, ``energy`` (sum_j |tau_j qd_j| dt, J) and
+    ``fmax`` (max robot-environment contact normal force, N).
+    """
+    m = self.model
+    arm_act, arm_dof = jnp.asarray(self.arm_act), jnp.asarray(self.arm_dof)
+
+    def body(carry, _):
+      s, g, energy, fmax, _, _, _ = carry
+      g = jnp.clip(g - grip_step, 0.0, self.finger_open)
+      s, c, qpos, qvel, force = self.substep(
+        s, setpoint, setpoint_yaw, stiffness, g, eq_active, fields
+      )
+      energy = energy + consumed_energy(c[arm_act], qvel[arm_dof], self.sim_dt)
+      return (s, g, energy, jnp.maximum(fmax, force), qpos, qvel, c), None
+
+    zero = jnp.zeros((), jnp.float32)
+    carry = (
+      state, jnp.asarray(grip, jnp.float32), zero, zero, jnp.zeros(m.nq), jnp.zeros(m.nv),
+      jnp.zeros(m.nu),
+    )  # fmt: skip
+    (state, grip, energy, fmax, qpos, qvel, ctrl), _ = jax.lax.scan(
+      body, carry, None, self.n_substeps
+    )
+    return dict(state=state, qpos=qpos, qvel=qvel, ctrl=ctrl, grip=grip, energy=energy, fmax=fmax)
 
   def control_substeps(
     self, state: jax.Array, setpoint: jax.Array, setpoint_yaw: jax.Array, stiffness: jax.Array,
     grip: jax.Array,
   ) -> tuple[jax.Array, jax.Array, jax.Array]:  # fmt: skip
-    """``n_substeps`` controlled substeps (one control step of physics).
+    """``n_substeps`` controlled substeps (one control step of physics) at a fixed ``grip``.
 
     Returns (state, consumed energy sum_j |tau_j qd_j| dt (J), max contact force (N)), the
     quantities the env's adaptive law and metrics use.
@@ -236,8 +376,9 @@ class CPhysics:
 
     def body(carry, _):
       s, energy, fmax = carry
-      s, tau, qvel, force = self.substep(s, setpoint, setpoint_yaw, stiffness, grip)
-      return (s, energy + consumed_energy(tau, qvel, self.sim_dt), jnp.maximum(fmax, force)), None
+      s, c, _, qvel, force = self.substep(s, setpoint, setpoint_yaw, stiffness, grip)
+      energy = energy + consumed_energy(c[self.arm_act], qvel[self.arm_dof], self.sim_dt)
+      return (s, energy, jnp.maximum(fmax, force)), None
 
     zero = jnp.zeros((), jnp.float32)
     (state, energy, fmax), _ = jax.lax.scan(body, (state, zero, zero), None, self.n_substeps)
