@@ -49,6 +49,8 @@ ROW_LABELS = {
   "case3": "Case 3: stiffness action only",
 }
 NOT_RUN = "not run"
+# The paper's simulated success rates of IMP-HRL: the time-to-success targets (the GPU issue).
+PAPER_SUCCESS = {"lift": 1.0, "door": 1.0, "wipe": 0.86, "cleanup": 0.87}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -71,6 +73,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--comp-runs", type=int, default=30, help="successful runs per seed for f_comp")
   p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="env override")
   p.add_argument("--sac", action="append", default=[], metavar="KEY=VALUE", help="SAC override")
+  p.add_argument(
+    "--time-limit", type=float, default=None, help="training wall-clock seconds per (task, method)"
+  )
+  p.add_argument(
+    "--stop-at-success",
+    action="store_true",
+    help="stop training once every seed's curve eval reaches the target success rate",
+  )
+  p.add_argument(
+    "--success-target",
+    type=float,
+    default=None,
+    help="target success fraction for time-to-success (default: the paper's rate per task)",
+  )
   p.add_argument("--out", default=None, help="run folder (default runs/reproduce[-ablation])")
   p.add_argument("--force", action="store_true", help="retrain results that already exist")
   p.add_argument("--report-only", action="store_true", help="redraw the report from results/")
@@ -153,9 +169,12 @@ def run(args: argparse.Namespace) -> int:
         if args.no_progress or "eval/episode_return" not in metrics:
           return
         r = np.asarray(metrics["eval/episode_return"])
+        s = np.asarray(metrics["eval/episode_success"])
         print(
           f"  [{time.time() - t_start:7.0f}s] {task}/{method} steps {env_steps}: "
-          f"eval return {r.mean():.2f} (seeds {np.round(r, 2).tolist()})",
+          f"eval return {r.mean():.2f} (seeds {np.round(r, 2).tolist()}), "
+          f"success {np.round(100 * s, 1).tolist()} %, "
+          f"primitive reward {np.mean(metrics['training/primitive_reward']):.2f}",
           flush=True,
         )
 
@@ -176,6 +195,11 @@ def run(args: argparse.Namespace) -> int:
         seed_batch=args.seed_batch or None,
         control_dt=env.config.control_dt,
         progress_fn=progress,
+        success_target=(
+          args.success_target if args.success_target is not None else PAPER_SUCCESS.get(task, 1.0)
+        ),
+        stop_at_success=args.stop_at_success,
+        time_limit_s=args.time_limit,
         params_dir=os.path.join(out, "params", f"{task}-{method}"),
       )
       result["run"] = dict(
@@ -219,6 +243,9 @@ def run_experiment(
   control_dt: float | None = None,
   progress_fn: Callable[[int, dict], None] | None = None,
   params_dir: str | None = None,
+  success_target: float = 1.0,
+  stop_at_success: bool = False,
+  time_limit_s: float | None = None,
 ) -> dict[str, Any]:
   """Trains one (task, method) over ``seeds`` and evaluates it; returns a JSON-able dict.
 
@@ -231,7 +258,10 @@ def run_experiment(
   per axis averaged over those episodes; zeros for envs without stiffness); ``sequences``
   (per seed the primitive-id sequences of its first ``comp_runs`` successful episodes);
   ``samples`` (5 sample runs of the first seed as names,
-  successful ones first); ``stiffness_profile`` (one traced episode of the first seed).
+  successful ones first); ``stiffness_profile`` (one traced episode of the first seed);
+  ``time_to_success`` (per seed the env steps and wall-clock of the first curve eval whose
+  success reaches ``success_target``, None if none did). ``stop_at_success`` ends training once
+  every seed of a batch has reached it; ``time_limit_s`` bounds each batch's training time.
   """
   import jax
 
@@ -291,6 +321,12 @@ def run_experiment(
       eval_every=eval_every,
       progress_fn=progress,
       replica_seeds=chunk,
+      time_limit_s=time_limit_s,
+      stop_fn=(
+        (lambda m: bool(np.all(np.asarray(m["eval/episode_success"]) >= success_target - 1e-9)))
+        if stop_at_success
+        else None
+      ),
     )
     env_steps = int(metrics.get("training/env_steps", 0))
     curve_steps = steps_c
@@ -333,6 +369,12 @@ def run_experiment(
     "success": bool(t["success"][0] > 0.5),
     "control_dt": control_dt,
   }
+  from impjax import metrics as metrics_lib
+
+  tts = [
+    metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
+    for wall, succ in zip(walltime, successes, strict=True)
+  ]
   return {
     "task": task,
     "method": method,
@@ -357,6 +399,11 @@ def run_experiment(
     "samples": samples,
     "samples_successful": int(sum(force_success[0][:])) if force_success else 0,
     "stiffness_profile": profile,
+    "time_to_success": {
+      "target": success_target,
+      "env_steps": [t[0] for t in tts],
+      "walltime": [t[1] for t in tts],
+    },
   }
 
 
@@ -536,6 +583,35 @@ def write_report(
       f"'{NOT_RUN}': task not trained in this run.\n"
     )
   _dump(path("success_table.json"), data)
+
+  # Time-to-success: env steps and wall-clock to the target success rate, per seed.
+  tts_rows = [r for r in results if "time_to_success" in r]
+  if tts_rows:
+    lines = [
+      "| task | method | target | seeds reached | env steps (mean) | wall-clock s (mean) |",
+      "|---|---|---|---|---|---|",
+    ]
+    tts_data: dict[str, Any] = {}
+    for r in tts_rows:
+      t = r["time_to_success"]
+      hit = [i for i, x in enumerate(t["env_steps"]) if x is not None]
+      steps = [t["env_steps"][i] for i in hit]
+      wall = [t["walltime"][i] for i in hit]
+      lines.append(
+        f"| {r['task']} | {r['method']} | {100 * t['target']:.0f} % | {len(hit)}/{len(r['seeds'])}"
+        f" | {np.mean(steps):,.0f} | {np.mean(wall):.0f} |"
+        if hit
+        else f"| {r['task']} | {r['method']} | {100 * t['target']:.0f} % | 0/{len(r['seeds'])}"
+        f" | not reached in {r['env_steps']:,} | not reached in {r['wall_s']:.0f} |"
+      )
+      tts_data.setdefault(r["task"], {})[r["method"]] = {**t, "seeds": r["seeds"]}
+    with open(path("time_to_success.md"), "w") as f:
+      f.write("# Time to the target success rate (curve evals)\n\n" + "\n".join(lines) + "\n")
+      f.write(
+        "\nFirst deterministic curve eval whose success reaches the target; wall-clock since "
+        "the start of training (compilation, prefill and evals included).\n"
+      )
+    _dump(path("time_to_success.json"), tts_data)
 
   # Max interaction force: mean ± std over successful episodes (all seeds).
   f_mean = {

@@ -122,6 +122,20 @@ class Convergence(NamedTuple):
   plateau: float
 
 
+def first_reaching(
+  steps: Sequence[float], walltime: Sequence[float], values: Sequence[float], target: float
+) -> tuple[float | None, float | None]:
+  """(step, wall-clock) of the first curve point with ``value >= target``; (None, None) if none.
+
+  Time-to-success: the first eval at which the success rate reaches the target (a small
+  tolerance absorbs float rounding of fractions like 17/20).
+  """
+  for x, w, v in zip(steps, walltime, values, strict=True):
+    if np.isfinite(v) and v >= target - 1e-9:
+      return float(x), float(w)
+  return None, None
+
+
 def convergence_time(
   steps: np.ndarray,
   values: np.ndarray,

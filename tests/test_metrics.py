@@ -138,3 +138,11 @@ def test_max_force_none_succeed_is_nan_without_warnings():
 def test_max_force_ignores_nan_among_successes():
   stats = metrics.max_force_stats([4.0, np.nan, 8.0], [True, True, True])
   assert stats.mean == 6.0 and stats.count == 2
+
+
+def test_first_reaching_success_target():
+  steps, wall = [10, 20, 30, 40], [1.0, 2.0, 3.0, 4.0]
+  assert metrics.first_reaching(steps, wall, [0.2, 0.85, 0.9, 1.0], 0.86) == (30.0, 3.0)
+  # 17/20 = 0.85 reaches a 0.85 target despite float rounding; NaN points are skipped.
+  assert metrics.first_reaching(steps, wall, [np.nan, 17 / 20, 0.0, 0.0], 0.85) == (20.0, 2.0)
+  assert metrics.first_reaching(steps, wall, [0.1, 0.2, 0.3, 0.4], 1.0) == (None, None)

@@ -201,3 +201,39 @@ def test_task_resolution_and_cli_errors(report, capsys):
   assert reproduce.run(_args(methods="mapl")) == 2
   assert reproduce.run(_args(report_only=True, out=os.path.join(out, "empty"))) == 2
   assert reproduce.run(_args(report_only=True, out=out)) == 0
+
+
+def test_stop_at_success_and_time_limit(tmp_path):
+  """Early stops: a reached target ends training at the first eval and is recorded as the
+  time-to-success; a zero time limit ends it after one epoch (treated as the last one)."""
+  kw = dict(
+    task="toy",
+    method="imp-hrl",
+    seeds=[0],
+    num_envs=8,
+    num_epochs=6,
+    eval_every=2,
+    curve_episodes=8,
+    success_episodes=8,
+    force_episodes=8,
+    comp_runs=2,
+    num_control_steps=ENV.horizon + max(ENV.durations),
+  )
+  # Target 0: reached by any policy at the first eval (epoch 2), so training stops there.
+  r = reproduce.run_experiment(ENV, CFG, success_target=0.0, stop_at_success=True, **kw)
+  assert len(r["curve"]["env_steps"]) == 1
+  assert r["time_to_success"]["env_steps"] == [r["curve"]["env_steps"][0]]
+  assert r["time_to_success"]["walltime"] == [r["curve"]["walltime"][0][0]]
+  # An unreachable target without stopping: all 3 evals run and nothing is reached.
+  r = reproduce.run_experiment(ENV, CFG, success_target=1.5, **kw)
+  assert len(r["curve"]["env_steps"]) == 3
+  assert r["time_to_success"]["env_steps"] == [None]
+  # A zero time limit: one epoch, then the final eval.
+  r = reproduce.run_experiment(ENV, CFG, time_limit_s=0.0, **kw)
+  prefill = CFG.prefill_steps(8) * 8
+  assert r["curve"]["env_steps"] == [prefill + CFG.rollout_steps(8) * 8]
+  out = str(tmp_path)
+  reproduce.save_result(out, r)
+  paths = reproduce.write_report(reproduce.load_results(out), out)
+  table = open(paths["time_to_success.md"]).read()
+  assert "| toy | imp-hrl |" in table and "0/1" in table

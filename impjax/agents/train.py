@@ -327,6 +327,8 @@ def train(
   stop_on_nonfinite: bool = True,
   replica_info: Mapping[str, Any] | None = None,
   replica_seeds: Sequence[int] | None = None,
+  time_limit_s: float | None = None,
+  stop_fn: Callable[[Metrics], bool] | None = None,
 ) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
   """Trains hybrid SAC on `env`; returns `(make_policy, params, metrics)` (Brax style).
 
@@ -356,6 +358,11 @@ def train(
   replicas' env steps). `eval_fn` must accept and return such values (see `make_eval_fn`'s
   `replica_info`); `restore_params` warm-starts every replica from the same params.
   `stop_on_nonfinite` stops when any replica's loss is non-finite.
+
+  Early stops (the last epoch run is then treated as the final one: eval, checkpoints):
+  `time_limit_s` ends training after the first epoch that finishes past that many seconds of
+  wall-clock (prefill and compilation included); `stop_fn(metrics)` is asked after every eval
+  and ends training when it returns True (e.g. once eval success reaches a target).
   """
   config = config or get_config()
   if (num_epochs is None) == (num_env_steps is None):
@@ -542,15 +549,21 @@ def train(
         metrics=metrics,
       )
     last_good = _unreplicate(ts.learner).agent_params()
-    last = epoch == num_epochs - 1
+    timed_out = time_limit_s is not None and time.time() - start >= time_limit_s
+    last = epoch == num_epochs - 1 or timed_out
     if eval_fn is not None and ((epoch + 1) % eval_every == 0 or last):
       metrics.update(eval_fn(last_good, epoch + 1))
+      if stop_fn is not None and stop_fn(metrics):
+        last = True
+    metrics["training/stopped_early"] = float(last and epoch != num_epochs - 1)
     if progress_fn is not None:
       progress_fn(env_steps, metrics)
     if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
       checkpoint_fn(epoch + 1, env_steps, last_good)
     if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
       state_checkpoint_fn(epoch + 1, env_steps, jax.device_get(ts))
+    if last:
+      break
 
   params = jax.device_get(last_good)
   return make_policy_factory(networks), params, metrics
