@@ -53,6 +53,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     metavar="KEY=VALUE",
     help="SAC config override (repeatable), e.g. --sac batch_size=1024",
   )
+  p.add_argument(
+    "--stop-at-success",
+    type=float,
+    default=None,
+    metavar="FRACTION",
+    help="stop once an eval's success rate reaches FRACTION (e.g. 0.8)",
+  )
+  p.add_argument(
+    "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"
+  )
   p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
   p.add_argument(
     "--distributed",
@@ -124,12 +134,27 @@ def run(args: argparse.Namespace) -> int:
 
     jax.distributed.initialize()
   try:
-    return _train(run_cfg, out, resume=args.resume, progress=not args.no_progress)
+    return _train(
+      run_cfg,
+      out,
+      resume=args.resume,
+      progress=not args.no_progress,
+      stop_at_success=args.stop_at_success,
+      time_limit_s=args.time_limit,
+    )
   except ValueError as e:
     return _error(str(e))
 
 
-def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
+def _train(
+  run_cfg: dict,
+  out: str,
+  *,
+  resume: bool,
+  progress: bool,
+  stop_at_success: float | None = None,
+  time_limit_s: float | None = None,
+) -> int:
   import jax
   from tqdm import tqdm
 
@@ -213,6 +238,12 @@ def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
       checkpoint_every=run_cfg["eval_every"],
       state_checkpoint_fn=state_fn,
       restore_state_fn=restore_fn if resume else None,
+      time_limit_s=time_limit_s,
+      stop_fn=(
+        (lambda m: m["eval/episode_success"] >= stop_at_success - 1e-9)
+        if stop_at_success is not None
+        else None
+      ),
     )
   except sac_train.NonFiniteLossError as e:
     bar.close()
@@ -232,6 +263,13 @@ def _train(run_cfg: dict, out: str, *, resume: bool, progress: bool) -> int:
   bar.close()
   logger.close()
   success = metrics.get("eval/episode_success", math.nan)
+  if metrics.get("training/stopped_early"):
+    why = (
+      f"eval success reached {stop_at_success}"
+      if stop_at_success is not None and success >= stop_at_success - 1e-9
+      else f"time limit {time_limit_s} s"
+    )
+    print(f"stopped early: {why}")
   print(
     f"done: {metrics.get('training/env_steps', total)} env steps in "
     f"{time.time() - t_start:.0f} s; final eval success {success:.2f}; run folder {out}"
