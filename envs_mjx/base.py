@@ -544,9 +544,12 @@ class PandaPrimitiveEnv:
   ) -> tuple[mjx.Data, jax.Array, jax.Array, jax.Array, jax.Array]:
     """The substeps of ``control_step`` in MuJoCo C (backend "c").
 
-    Same controller, gripper ramp, energy and contact force as the MJX scan; then one
-    ``mjx.forward`` of the C qpos/qvel builds the data the tasks read (obs, reward, contacts and
-    efc forces as MJX computes them). Returns (data, grip, energy, fmax, c_state).
+    Same controller, gripper ramp, energy and contact force as the MJX scan. Then one
+    ``mjx.forward`` builds the data the tasks read, laid out as the MJX step leaves it:
+    kinematics, contacts and efc forces of the last substep's start state, with qpos/qvel
+    after it (``step_with_controller`` integrates after ``mj_step1``; a forward of the final
+    qpos instead would lead MJX's EE readout by one substep, ~1 mm at reach speed, and shift the
+    adaptive law). Returns (data, grip, energy, fmax, c_state).
     """
     fields = {f: getattr(m, f) for f in self.randomized_model_fields}
     out = self._c_physics.env_substeps(
@@ -558,14 +561,19 @@ class PandaPrimitiveEnv:
       grip_step,
       eq_active=data.eq_active,
       fields=fields,
+      qpos=data.qpos,
+      qvel=data.qvel,
     )
     new_data = data.replace(
-      qpos=out["qpos"],
-      qvel=out["qvel"],
+      qpos=out["qpos_prev"],
+      qvel=out["qvel_prev"],
       ctrl=out["ctrl"],
-      time=data.time + self.n_substeps * self.config.sim_dt,
+      time=data.time + (self.n_substeps - 1) * self.config.sim_dt,
     )
     new_data = mjx.forward(m, new_data)
+    new_data = new_data.replace(
+      qpos=out["qpos"], qvel=out["qvel"], time=new_data.time + self.config.sim_dt
+    )
     return new_data, out["grip"], out["energy"], out["fmax"], out["state"]
 
   def step(self, state: State, action: jax.Array) -> State:

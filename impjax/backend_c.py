@@ -61,6 +61,23 @@ _BAD_WARNINGS = np.array(
 )
 
 
+def allow_frame_writes(m: mujoco.MjModel, fields: tuple[str, ...]) -> None:
+  """Lets run-time writes of frame fields take effect in ``m``, as they do in MJX.
+
+  The compiler's ``*_sameframe`` flags make kinematics copy the body frame for a geom or site
+  at the body origin (e.g. the table-top plane), ignoring a later ``geom_pos``; and the
+  midphase's per-body BVH boxes are built from the compiled ``geom_pos``, so moved geoms (the
+  table, the bin walls) could fall outside them. MJX uses neither.
+  """
+  for kind in ("geom", "site"):
+    if f"{kind}_pos" in fields or f"{kind}_quat" in fields:
+      getattr(m, f"{kind}_sameframe")[:] = 0
+  if "body_ipos" in fields or "body_iquat" in fields:
+    m.body_sameframe[:] = 0
+  if "geom_pos" in fields or "geom_quat" in fields:
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+
+
 class CPhysics:
   """Controlled MuJoCo C physics for a ``PandaPrimitiveEnv`` (same model, indices and gains).
 
@@ -84,11 +101,8 @@ class CPhysics:
     # Per-thread model copies: per-env fields are written into them, and env.mj_model stays
     # untouched for everyone else (renderer, MuJoCo C baselines).
     self._models = [copy.deepcopy(m) for _ in range(self.nthread)]
-    if "geom_pos" in self.model_fields:
-      # The midphase's per-body BVH boxes are built at compile time from geom_pos; moved geoms
-      # (the table, the bin walls) could fall outside them. Plain pair tests instead, as MJX.
-      for mt in self._models:
-        mt.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+    for mt in self._models:
+      allow_frame_writes(mt, self.model_fields)
     self._datas = [mujoco.MjData(mt) for mt in self._models]
     self._views = [[getattr(mt, f) for f in self.model_fields] for mt in self._models]
     self._warnings = [d.warning.number for d in self._datas]  # live views of the counters
@@ -333,36 +347,43 @@ class CPhysics:
   def env_substeps(
     self, state: jax.Array, setpoint: jax.Array, setpoint_yaw: jax.Array, stiffness: jax.Array,
     grip: jax.Array, grip_step: jax.Array | float = 0.0, eq_active: jax.Array | None = None,
-    fields: dict[str, jax.Array] | None = None,
+    fields: dict[str, jax.Array] | None = None, qpos: jax.Array | None = None,
+    qvel: jax.Array | None = None,
   ) -> dict[str, jax.Array]:  # fmt: skip
     """``n_substeps`` controlled substeps: the physics of one env control step.
 
     The gripper ramps as in the MJX env: every substep ``grip = clip(grip - grip_step, 0,
-    FINGER_OPEN)`` before the controller runs. Returns ``state``, the last substep's ``qpos``,
-    ``qvel`` and ``ctrl``, the final ``grip``, ``energy`` (sum_j |tau_j qd_j| dt, J) and
-    ``fmax`` (max robot-environment contact normal force, N).
+    FINGER_OPEN)`` before the controller runs. ``qpos``/``qvel``: the start state's (float32,
+    e.g. the env's ``data``), only used as ``qpos_prev``/``qvel_prev`` when ``n_substeps == 1``.
+
+    Returns ``state``, ``qpos``/``qvel`` after the last substep and ``qpos_prev``/``qvel_prev``
+    at its start (where the MJX step leaves its kinematics, contacts and efc forces), the last
+    ``ctrl``, the final ``grip``, ``energy`` (sum_j |tau_j qd_j| dt, J) and ``fmax`` (max
+    robot-environment contact normal force, N).
     """
     m = self.model
     arm_act, arm_dof = jnp.asarray(self.arm_act), jnp.asarray(self.arm_dof)
 
     def body(carry, _):
-      s, g, energy, fmax, _, _, _ = carry
+      s, g, energy, fmax, _, _, q, v, _ = carry
       g = jnp.clip(g - grip_step, 0.0, self.finger_open)
-      s, c, qpos, qvel, force = self.substep(
+      s, c, q_next, v_next, force = self.substep(
         s, setpoint, setpoint_yaw, stiffness, g, eq_active, fields
       )
-      energy = energy + consumed_energy(c[arm_act], qvel[arm_dof], self.sim_dt)
-      return (s, g, energy, jnp.maximum(fmax, force), qpos, qvel, c), None
+      energy = energy + consumed_energy(c[arm_act], v_next[arm_dof], self.sim_dt)
+      return (s, g, energy, jnp.maximum(fmax, force), q, v, q_next, v_next, c), None
 
     zero = jnp.zeros((), jnp.float32)
-    carry = (
-      state, jnp.asarray(grip, jnp.float32), zero, zero, jnp.zeros(m.nq), jnp.zeros(m.nv),
-      jnp.zeros(m.nu),
-    )  # fmt: skip
-    (state, grip, energy, fmax, qpos, qvel, ctrl), _ = jax.lax.scan(
+    q0 = jnp.zeros(m.nq) if qpos is None else jnp.asarray(qpos, jnp.float32)
+    v0 = jnp.zeros(m.nv) if qvel is None else jnp.asarray(qvel, jnp.float32)
+    carry = (state, jnp.asarray(grip, jnp.float32), zero, zero, q0, v0, q0, v0, jnp.zeros(m.nu))
+    (state, grip, energy, fmax, q_prev, v_prev, q, v, ctrl), _ = jax.lax.scan(
       body, carry, None, self.n_substeps
     )
-    return dict(state=state, qpos=qpos, qvel=qvel, ctrl=ctrl, grip=grip, energy=energy, fmax=fmax)
+    return dict(
+      state=state, qpos=q, qvel=v, qpos_prev=q_prev, qvel_prev=v_prev, ctrl=ctrl, grip=grip,
+      energy=energy, fmax=fmax,
+    )  # fmt: skip
 
   def control_substeps(
     self, state: jax.Array, setpoint: jax.Array, setpoint_yaw: jax.Array, stiffness: jax.Array,
@@ -390,4 +411,4 @@ class CPhysics:
     return s["pos"], yaw_of(s["rot"])
 
 
-__all__ = ["CPhysics", "STATE_SPEC"]
+__all__ = ["STATE_SPEC", "CPhysics", "allow_frame_writes"]
