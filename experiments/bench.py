@@ -11,6 +11,8 @@ Per task and batch size, on the current JAX device:
 - ``mjx-controlled`` and ``c`` (``--backend c``): the impedance-controlled physics alone (no
   primitive logic), in MJX and in MuJoCo C through jitted host callbacks
   (:mod:`impjax.backend_c`), same controller function: does the C backend pay?
+- ``c-env`` (``--backend c``): the whole env's control steps/s with ``backend='c'`` (physics in
+  MuJoCo C, primitive logic, reward and observation as ``mjx``), same actions as ``mjx``.
 Raw physics runs from the envs' reset states under a constant gravity-compensation torque, so
 the arm hovers as under the controller and MuJoCo C sees the contacts it would see in the task.
 MJX cost does not depend on the state (every branch is computed), so batches are tiled from 8
@@ -75,10 +77,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     default="mjx",
     help="'mjx': time the env (default); 'c': also time the impedance-controlled physics "
     "alone, in MJX (row 'mjx-controlled') and in MuJoCo C through jitted host callbacks "
-    "(impjax.backend_c, row 'c'), to see whether the C backend pays",
+    "(impjax.backend_c, row 'c'), and the env's control_step with backend='c' (row 'c-env'), "
+    "to see whether the C backend pays",
   )
   parser.add_argument("--no-primitive", action="store_true", help="skip primitive calls/s")
   parser.add_argument("--no-c", action="store_true", help="skip the MuJoCo C baselines")
+  parser.add_argument(
+    "--train-envs",
+    default=None,
+    help="comma-separated batch sizes at which to time SAC updates/s and end-to-end training "
+    "env steps/s (the fast preset; one training compile each). Default: none, or with --all "
+    "the smallest and largest batch size",
+  )
+  parser.add_argument("--sgd-steps", type=int, default=50, help="SGD steps per timed scan")
+  parser.add_argument(
+    "--plot", type=pathlib.Path, default=None, help="throughput-vs-batch-size figure (PNG)"
+  )
   parser.add_argument("--seed", type=int, default=0)
 
 
@@ -443,6 +457,144 @@ def bench_c_rollout(env, states, n: int, args) -> dict[str, Any]:
   }
 
 
+# ---- learner and end-to-end training ----------------------------------------------------------
+def bench_sac_updates(env, args) -> dict[str, Any]:
+  """SGD steps/s of the hybrid SAC learner (fast preset) on random transitions of this env."""
+  import jax
+  import jax.numpy as jnp
+
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+  from impjax.agents.types import Transition
+
+  cfg = sac_config.get_config("fast")
+  networks = sac_train.make_networks(env, cfg)
+  sgd = sac_train.make_sgd_step(networks, cfg, axis_name=None)
+  k_l, k_o, k_a, k_r, k_n = jax.random.split(jax.random.PRNGKey(args.seed + 3), 5)
+  learner = sac_train.init_learner(networks, cfg, k_l)
+  b = cfg.batch_size
+  obs_size = env.observation_size
+  transitions = Transition(
+    obs=jax.random.normal(k_o, (b, obs_size)),
+    action=jax.random.uniform(k_a, (b, env.action_size), minval=-1.0, maxval=1.0),
+    reward=jax.random.normal(k_r, (b,)),
+    next_obs=jax.random.normal(k_n, (b, obs_size)),
+    discount=jnp.ones((b,)),
+  )
+
+  def updates(learner, key):
+    def body(learner, k):
+      learner, _ = sgd(learner, transitions, k, jnp.int32(100))
+      return learner, None
+
+    learner, _ = jax.lax.scan(body, learner, jax.random.split(key, args.sgd_steps))
+    return learner
+
+  key = jax.random.PRNGKey(args.seed + 4)
+  exe, compile_s = compile_timed(updates, learner, key)
+  sec, reps = time_call(lambda: exe(learner, key), args.repeats, args.budget_s)
+  return {
+    "sgd_steps_per_s": args.sgd_steps / sec,
+    "batch_size": b,
+    "compile_s": compile_s,
+    "repeats": reps,
+  }
+
+
+def bench_training(env, n: int, args, epochs: int = 4) -> dict[str, Any]:
+  """End-to-end `impjax.agents.train` env steps/s (fast preset, rollout + SGD in one call).
+
+  Runs ``epochs`` epochs after a short prefill; the first epoch (compilation) is excluded and
+  the median of the others is reported.
+  """
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+
+  cfg = sac_config.get_config("fast")
+  cfg = cfg.replace(prefill_env_steps=n * 2, replay_capacity=max(cfg.replay_capacity, 4 * n))
+  times: list[float] = []
+  t = time.perf_counter()
+  sac_train.train(
+    env,
+    cfg,
+    num_envs=n,
+    seed=args.seed,
+    num_epochs=epochs,
+    progress_fn=lambda steps, m: times.append(float(m["training/epoch_time"])),
+  )
+  total_s = time.perf_counter() - t
+  steps = cfg.rollout_steps(n) * n
+  epoch_s = statistics.median(times[1:])
+  return {
+    "training_env_steps_per_s": steps / epoch_s,
+    "training_updates_per_s": cfg.updates_per_epoch / epoch_s,
+    "env_steps_per_epoch": steps,
+    "updates_per_epoch": cfg.updates_per_epoch,
+    "first_epoch_s": times[0],
+    "total_s": total_s,
+  }
+
+
+def print_learner_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
+  sac = [r for r in rows if r["backend"] == "sac"]
+  train = [r for r in rows if r["backend"] == "train"]
+  if not sac and not train:
+    return
+  print("\nlearner (fast preset):", file=file)
+  for r in sac:
+    print(
+      f"  {r['task']}: SAC SGD steps/s {r['sgd_steps_per_s']:,.0f} (batch {r['batch_size']})",
+      file=file,
+    )
+  for r in train:
+    print(
+      f"  {r['task']} x{r['num_envs']}: training env steps/s "
+      f"{r['training_env_steps_per_s']:,.0f} ({r['env_steps_per_epoch']} env steps + "
+      f"{r['updates_per_epoch']} SGD steps per epoch; first epoch {r['first_epoch_s']:.0f} s)",
+      file=file,
+    )
+
+
+def plot_throughput(rows: Sequence[dict[str, Any]], path: pathlib.Path, device: str) -> None:
+  """Physics steps/s against batch size per task: MJX (controller on), raw MJX, MuJoCo C."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  tasks = sorted({r["task"] for r in rows if r["backend"] == "mjx" and r.get("num_envs")})
+  fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=(4 * max(1, len(tasks)), 3.4))
+  axes = [axes] if len(tasks) <= 1 else list(axes)
+  series = (
+    ("mjx", "physics_steps_per_s", "MJX + controller"),
+    ("mjx-raw", "physics_steps_per_s", "mjx.step"),
+    ("mujoco-c-rollout", "physics_steps_per_s", "MuJoCo C rollout"),
+    ("c", "physics_steps_per_s", "C backend + controller"),
+    ("train", "training_env_steps_per_s", "training env steps/s"),
+  )
+  for ax, task in zip(axes, tasks, strict=False):
+    for backend, key, label in series:
+      pts = sorted(
+        (r["num_envs"], r[key]) for r in rows if r["task"] == task and r["backend"] == backend
+        and r.get(key)
+      )  # fmt: skip
+      if pts:
+        ax.loglog(*zip(*pts, strict=True), "o-", label=label)
+    c1 = [r for r in rows if r["task"] == task and r["backend"] == "mujoco-c"]
+    if c1:
+      ax.axhline(c1[0]["physics_steps_per_s"], ls=":", c="gray", label="MuJoCo C, 1 thread")
+    ax.set_title(task)
+    ax.set_xlabel("batch size (envs)")
+    ax.grid(True, which="both", alpha=0.3)
+  axes[0].set_ylabel("steps / s")
+  axes[0].legend(fontsize=7)
+  fig.suptitle(device, fontsize=8)
+  fig.tight_layout()
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
 # ---- driver ---------------------------------------------------------------------------------
 def _row(task: str, backend: str, n: int, **figures: Any) -> dict[str, Any]:
   row = {
@@ -476,7 +628,7 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   for r in rows:
     if r["backend"] == "mujoco-c":
       c_step[r["task"]] = r
-    elif r["task"] != "hinge-chain-8":
+    elif r["task"] != "hinge-chain-8" and r["backend"] not in ("sac", "train"):
       by_key.setdefault((r["task"], r["num_envs"]), {})[r["backend"]] = r
   controlled = any("c" in b for b in by_key.values())
   head = [
@@ -484,7 +636,7 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
     "C mj_step/s", "C rollout/s", "MJX/mj_step", "MJX/rollout", "compile s",
   ]  # fmt: skip
   if controlled:
-    head += ["MJX-ctl phys/s", "C-cb phys/s", "C-cb/MJX-ctl"]
+    head += ["MJX-ctl phys/s", "C-cb phys/s", "C-cb/MJX-ctl", "C-env ctrl/s", "C-env/MJX"]
   lines = [tuple(head)]
   for (task, n), b in sorted(by_key.items()):
     get = lambda backend, key="physics_steps_per_s", b=b: b.get(backend, {}).get(key)
@@ -507,7 +659,8 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
     ]
     if controlled:
       mc, cc = get("mjx-controlled"), get("c")
-      line += [_fmt(mc), _fmt(cc), _ratio(cc, mc, 2)]
+      ce, me = get("c-env", "control_steps_per_s"), get("mjx", "control_steps_per_s")
+      line += [_fmt(mc), _fmt(cc), _ratio(cc, mc, 2), _fmt(ce), _ratio(ce, me, 2)]
     lines.append(tuple(line))
   widths = [max(len(line[i]) for line in lines) for i in range(len(head))]
   for i, line in enumerate(lines):
@@ -523,7 +676,8 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   if controlled:
     print(
       "MJX-ctl, C-cb: impedance-controlled physics only (no primitive logic), in MJX and in "
-      "MuJoCo C through jitted host callbacks (impjax.backend_c)",
+      "MuJoCo C through jitted host callbacks (impjax.backend_c); C-env: the env's control_step "
+      "with backend='c' (C-env/MJX: vs MJX ctrl/s)",
       file=file,
     )
 
@@ -578,6 +732,7 @@ def run(args: argparse.Namespace) -> int:
   bar = tqdm(configs, desc="bench", unit="cfg", file=sys.stderr)
   oom_from: dict[str, int] = {}
   envs: dict[str, tuple] = {}
+  c_envs: dict[str, tuple] = {}
   for task, n in bar:
     if task in oom_from and n >= oom_from[task]:
       continue
@@ -604,6 +759,15 @@ def run(args: argparse.Namespace) -> int:
           bar.set_postfix_str(f"{task} x{n}: {name}")
           r = bench_controlled(env, states, n, args, backend)
           rows.append(_row(task, name, n, n_substeps=env.n_substeps, steps=args.steps, **r))
+        bar.set_postfix_str(f"{task} x{n}: env control_step, backend c")
+        if task not in c_envs:
+          env_c = envs_mjx.make(task, backend="c")
+          keys = jax.random.split(jax.random.PRNGKey(args.seed), NUM_DISTINCT_RESETS)
+          c_envs[task] = (env_c, _block(jax.jit(jax.vmap(env_c.reset))(keys)))
+        env_c, base_c = c_envs[task]
+        r = bench_mjx(env_c, _tile(base_c, n), n, argparse.Namespace(**{**vars(args),
+                      "no_primitive": True}))  # fmt: skip
+        rows.append(_row(task, "c-env", n, n_substeps=env.n_substeps, steps=args.steps, **r))
       bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
       rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
       if not args.no_c:
@@ -616,6 +780,25 @@ def run(args: argparse.Namespace) -> int:
       tqdm.write(f"{task} x{n}: out of memory ({str(e).splitlines()[0][:120]}); skipping larger")
       rows.append(_row(task, "mjx", n, error="out of memory"))
   bar.close()
+
+  if args.train_envs is not None:
+    train_sizes = [int(x) for x in str(args.train_envs).split(",") if x.strip()]
+  else:
+    train_sizes = sorted({sizes[0], sizes[-1]}) if args.all else []
+  for task in tasks if train_sizes else []:
+    env = envs[task][0] if task in envs else envs_mjx.make(task)
+    tqdm.write(f"{task}: SAC updates")
+    rows.append(_row(task, "sac", 0, **bench_sac_updates(env, args)))
+    for n in train_sizes:
+      if task in oom_from and n >= oom_from[task]:
+        continue
+      tqdm.write(f"{task} x{n}: end-to-end training")
+      try:
+        rows.append(_row(task, "train", n, **bench_training(env, n, args)))
+      except Exception as e:
+        if not _is_oom(e):
+          raise
+        rows.append(_row(task, "train", n, error="out of memory"))
 
   # Ratios inside the MJX rows, for JSON readers.
   c_step = {r["task"]: r["physics_steps_per_s"] for r in rows if r["backend"] == "mujoco-c"}
@@ -630,9 +813,18 @@ def run(args: argparse.Namespace) -> int:
         r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
       if raw and r["backend"] != "c":  # MJX with vs without the controller
         r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
+  for r in rows:  # the env with backend='c' vs the same env in MJX
+    mjx_row = lookup.get((r["task"], "mjx", r["num_envs"]))
+    if r["backend"] == "c-env" and mjx_row and mjx_row.get("control_steps_per_s"):
+      r["ratio_vs_mjx_env"] = r["control_steps_per_s"] / mjx_row["control_steps_per_s"]
 
   print()
   print_table(rows)
+  print_learner_table(rows)
+  plot = args.plot or (args.json.with_suffix(".png") if args.json is not None else None)
+  if plot is not None:
+    plot_throughput(rows, plot, device)
+    print(f"wrote {plot}")
   if args.json is not None:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"device": device, "rows": rows}, indent=2) + "\n")
