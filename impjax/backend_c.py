@@ -26,8 +26,9 @@ the C model / data before each env's step (one model copy per host thread).
 
 In the env: ``envs_mjx.make(task, backend="c")`` runs the physics of every control step here
 (:meth:`CPhysics.env_substeps`, with the env's per-substep gripper ramp) and builds the
-``mjx.Data`` the tasks read with one ``mjx.forward`` of the C state's qpos/qvel; the per-env C
-state lives in ``state.info["c_state"]``. ``impjax bench --backend c`` times both the controlled
+``mjx.Data`` the tasks read with one ``mjx.forward`` (at the last substep's start state, then
+the final qpos/qvel: the layout MJX's own step leaves); the per-env C state lives in
+``state.info["c_state"]``. ``impjax bench --backend c`` times both the controlled
 physics alone and the env's ``control_step`` against MJX. A C step that MuJoCo flags as
 unstable (bad qpos/qvel/qacc: MuJoCo C would silently reset the data) comes back as NaN, so the
 env's instability guard sees it.
