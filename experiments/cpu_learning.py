@@ -95,12 +95,15 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--target", type=float, default=0.8, help="eval success fraction to reach")
   p.add_argument("--time-limit", type=float, default=3 * 3600.0, help="seconds of training")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
+  p.add_argument("--env-steps", type=int, default=None, help="with --resume: extend to this many")
   p.add_argument("--report-only", action="store_true", help="only summarise --out")
   args = p.parse_args(argv)
   if not args.report_only:
     from impjax import train_cli
 
     train_args = ["--resume"] if args.resume else TRAIN_ARGS
+    if args.resume and args.env_steps is not None:
+      train_args = [*train_args, "--env-steps", str(args.env_steps)]
     parser = argparse.ArgumentParser()
     train_cli.add_arguments(parser)
     ns = parser.parse_args(

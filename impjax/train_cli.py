@@ -30,8 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--env-steps",
     type=int,
-    default=DEFAULTS["env_steps"],
-    help="low-level control steps over all envs, prefill included",
+    default=None,
+    help=f"low-level control steps over all envs, prefill included (default "
+    f"{DEFAULTS['env_steps']}; with --resume: extend the run to this many)",
   )
   p.add_argument("--eval-every", type=int, default=10, help="epochs between evals/checkpoints")
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
@@ -104,6 +105,14 @@ def run(args: argparse.Namespace) -> int:
     except FileNotFoundError as e:
       return _error(str(e))
     run_cfg = saved
+    if args.env_steps is not None:
+      if args.env_steps < saved["env_steps"]:
+        return _error(
+          f"--env-steps {args.env_steps} is below the run's {saved['env_steps']}; "
+          "a resumed run can only be extended"
+        )
+      run_cfg = {**saved, "env_steps": args.env_steps}
+      checkpoint.write_config(out, run_cfg)
   else:
     try:
       get_method(args.method)
@@ -123,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
       preset=args.preset,
       num_envs=args.num_envs,
       seed=args.seed,
-      env_steps=args.env_steps,
+      env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
       eval_every=args.eval_every,
       eval_envs=args.eval_envs,
       env_overrides=env_overrides,
@@ -164,6 +173,11 @@ def _train(
   from impjax.agents import train as sac_train
   from impjax.run_logging import RunLogger
 
+  restore = None
+  if resume:
+    restore = checkpoint.latest_step(out)
+    if restore is None:
+      return _error(f"{out} has no checkpoint to resume from")
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
   if "prefill_env_steps" not in run_cfg["sac_overrides"]:
@@ -181,12 +195,6 @@ def _train(
     num_control_steps=horizon + max(env.config.primitives.max_calls),
     seed=run_cfg["seed"] + 10_000,
   )
-  restore = None
-  if resume:
-    step = checkpoint.latest_step(out)
-    if step is None:
-      return _error(f"{out} has no checkpoint to resume from")
-    restore = step
 
   total = run_cfg["env_steps"]
   logger = RunLogger(out)

@@ -37,3 +37,16 @@ def test_train_rejects_unknown_method_with_the_valid_ones(tmp_path):
 def test_eval_of_a_missing_run_folder_is_an_error(tmp_path):
   out = _impjax("eval", str(tmp_path / "nothing"))
   assert out.returncode == 2 and "no run folder" in out.stderr
+
+
+def test_resume_can_extend_but_not_shorten_a_run(tmp_path):
+  from impjax import checkpoint
+
+  run = tmp_path / "run"
+  checkpoint.write_config(str(run), {"task": "lift", "env_steps": 1000})
+  out = _impjax("train", "--out", str(run), "--resume", "--env-steps", "500")
+  assert out.returncode == 2 and "can only be extended" in out.stderr
+  # Extending: the new total is written before training looks for a checkpoint (none here).
+  out = _impjax("train", "--out", str(run), "--resume", "--env-steps", "2000", timeout=600)
+  assert out.returncode == 2 and "no checkpoint to resume from" in out.stderr
+  assert checkpoint.read_config(str(run))["env_steps"] == 2000
