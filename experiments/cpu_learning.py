@@ -42,7 +42,8 @@ def read_curve(out: str) -> list[dict]:
         rows.append(
           {
             "env_steps": int(m["env_steps"]),
-            "walltime_s": float(m["training/walltime"]),
+            # Continued across --resume (training/walltime restarts with each process).
+            "walltime_s": float(m.get("training/walltime_total", m["training/walltime"])),
             "success": float(m["eval/episode_success"]),
             "return": float(m["eval/episode_return"]),
             "primitive_calls": float(m.get("eval/primitive_calls", float("nan"))),

@@ -155,6 +155,21 @@ def run(args: argparse.Namespace) -> int:
     return _error(str(e))
 
 
+def _walltime_at(out: str, epoch: int | None) -> float:
+  """Total training wall-clock logged at ``epoch`` (the last record if that one is missing)."""
+  from impjax.run_logging import read_metrics
+
+  try:
+    rows = read_metrics(out)
+  except FileNotFoundError:
+    return 0.0
+  at = [r for r in rows if r.get("training/epoch") == epoch] or rows[-1:]
+  if not at:
+    return 0.0
+  r = at[-1]
+  return float(r.get("training/walltime_total", r.get("training/walltime", 0.0)))
+
+
 def _train(
   run_cfg: dict,
   out: str,
@@ -197,12 +212,19 @@ def _train(
   )
 
   total = run_cfg["env_steps"]
+  # Wall-clock across resumes: `training/walltime` restarts with each process, so the log also
+  # gets `training/walltime_total`, continued from the checkpointed epoch's record.
+  walltime_offset = _walltime_at(out, restore) if resume else 0.0
   logger = RunLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
   last = {"steps": 0}
   t_start = time.time()
 
   def progress_fn(env_steps: int, metrics: dict) -> None:
+    metrics = {
+      **metrics,
+      "training/walltime_total": walltime_offset + metrics.get("training/walltime", 0.0),
+    }
     logger.log(env_steps, metrics)
     bar.update(env_steps - last["steps"])
     last["steps"] = env_steps

@@ -50,3 +50,22 @@ def test_resume_can_extend_but_not_shorten_a_run(tmp_path):
   out = _impjax("train", "--out", str(run), "--resume", "--env-steps", "2000", timeout=600)
   assert out.returncode == 2 and "no checkpoint to resume from" in out.stderr
   assert checkpoint.read_config(str(run))["env_steps"] == 2000
+
+
+def test_walltime_continues_across_resume(tmp_path):
+  import json
+
+  from impjax import train_cli
+
+  rows = [
+    {"env_steps": 10, "training/epoch": 1, "training/walltime": 5.0},
+    {"env_steps": 20, "training/epoch": 2, "training/walltime": 9.0},
+    # Resumed once from epoch 2: the process clock restarted, the total went on.
+    {"env_steps": 30, "training/epoch": 3, "training/walltime": 2.0,
+     "training/walltime_total": 11.0},
+  ]  # fmt: skip
+  (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+  assert train_cli._walltime_at(str(tmp_path), 2) == 9.0
+  assert train_cli._walltime_at(str(tmp_path), 3) == 11.0
+  assert train_cli._walltime_at(str(tmp_path), 7) == 11.0  # epoch not logged: the last record
+  assert train_cli._walltime_at(str(tmp_path / "none"), 1) == 0.0
