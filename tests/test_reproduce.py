@@ -26,6 +26,15 @@ CFG = config.fast().replace(
   entropy_schedule_epochs=2,
 )
 SEEDS = [0, 1]
+# The toy run's fixed settings; each test adds its seeds, epochs and episode counts.
+TOY = dict(
+  task="toy",
+  method="imp-hrl",
+  num_envs=8,
+  success_episodes=8,
+  curve_episodes=8,
+  num_control_steps=ENV.horizon + max(ENV.durations),
+)
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -35,17 +44,12 @@ def report(tmp_path_factory):
   ours = reproduce.run_experiment(
     ENV,
     CFG,
-    task="toy",
-    method="imp-hrl",
+    **TOY,
     seeds=SEEDS,
-    num_envs=8,
     num_epochs=4,
     eval_every=1,
-    curve_episodes=8,
-    success_episodes=8,
     force_episodes=16,
     comp_runs=5,
-    num_control_steps=ENV.horizon + max(ENV.durations),
     params_dir=os.path.join(out, "params", "toy-imp-hrl"),
   )
   # A second method from the same data, made different, to fill a second table row.
@@ -206,19 +210,7 @@ def test_task_resolution_and_cli_errors(report, capsys):
 def test_stop_at_success_and_time_limit(tmp_path):
   """Early stops: a reached target ends training at the first eval and is recorded as the
   time-to-success; a zero time limit ends it after one epoch (treated as the last one)."""
-  kw = dict(
-    task="toy",
-    method="imp-hrl",
-    seeds=[0],
-    num_envs=8,
-    num_epochs=6,
-    eval_every=2,
-    curve_episodes=8,
-    success_episodes=8,
-    force_episodes=8,
-    comp_runs=2,
-    num_control_steps=ENV.horizon + max(ENV.durations),
-  )
+  kw = dict(TOY, seeds=[0], num_epochs=6, eval_every=2, force_episodes=8, comp_runs=2)
   # Target 0: reached by any policy at the first eval (epoch 2), so training stops there.
   r = reproduce.run_experiment(ENV, CFG, success_target=0.0, stop_at_success=True, **kw)
   assert len(r["curve"]["env_steps"]) == 1
