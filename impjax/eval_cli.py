@@ -8,9 +8,19 @@ writes them to ``RUN_DIR/eval.json``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import sys
+
+
+def format_sequence(names: list[str]) -> str:
+  """``grasp -> reach -> atomic x118``: runs of one primitive shown once with their count."""
+  parts: list[str] = []
+  for name, run in itertools.groupby(names):
+    n = len(list(run))
+    parts.append(name if n == 1 else f"{name} x{n}")
+  return " -> ".join(parts)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -88,8 +98,9 @@ def run(args: argparse.Namespace) -> int:
     k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
     print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
   print(f"  mean return         {r['mean_episode_return']:.2f}")
+  print("  sample primitive sequences:")
   for s in r["sample_sequences"]:
-    print("   ", " -> ".join(s))
+    print("   ", format_sequence(s))
   path = args.out or os.path.join(args.run_dir, "eval.json")
   with open(path, "w") as f:
     json.dump(r, f, indent=2)

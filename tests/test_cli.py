@@ -69,3 +69,11 @@ def test_walltime_continues_across_resume(tmp_path):
   assert train_cli._walltime_at(str(tmp_path), 3) == 11.0
   assert train_cli._walltime_at(str(tmp_path), 7) == 11.0  # epoch not logged: the last record
   assert train_cli._walltime_at(str(tmp_path / "none"), 1) == 0.0
+
+
+def test_eval_compresses_repeated_primitives():
+  from impjax.eval_cli import format_sequence
+
+  seq = ["grasp", "reach"] + ["atomic"] * 3 + ["reach", "atomic"]
+  assert format_sequence(seq) == "grasp -> reach -> atomic x3 -> reach -> atomic"
+  assert format_sequence([]) == ""
