@@ -78,7 +78,7 @@ def read_config(run_dir: str) -> dict:
     return json.load(f)
 
 
-def load_policy(run_dir: str, deterministic: bool = True):
+def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   """(env, policy(obs, key) -> action, config) from a run folder's latest parameters."""
   import envs_mjx
   from impjax.agents import config as sac_config
@@ -88,11 +88,11 @@ def load_policy(run_dir: str, deterministic: bool = True):
   env = envs_mjx.make(cfg["task"], method=cfg["method"], **cfg.get("env_overrides", {}))
   sac = sac_config.SACConfig(**_tuples(cfg["sac"]))
   networks = sac_train.make_networks(env, sac)
-  step = latest_step(run_dir, "params")
+  step = latest_step(run_dir, kind)
   if step is None:
-    raise FileNotFoundError(f"{run_dir} has no saved parameters yet (params/ is empty)")
+    raise FileNotFoundError(f"{run_dir} has no saved parameters yet ({kind}/ is empty)")
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  params = restore_tree(run_dir, "params", step, like)
+  params = restore_tree(run_dir, kind, step, like)
   make_policy = sac_train.make_policy_factory(networks)
   return env, make_policy(params, deterministic=deterministic), cfg
 

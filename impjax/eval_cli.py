@@ -29,10 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--seed", type=int, default=12345)
   p.add_argument("--stochastic", action="store_true", help="sample actions instead of argmax/mean")
   p.add_argument("--out", default=None, help="JSON path (default RUN_DIR/eval.json)")
+  p.add_argument(
+    "--best", action="store_true", help="the parameters of the run's best eval, not the latest"
+  )
 
 
-def evaluate_run(run_dir: str, episodes: int, seed: int = 12345, deterministic: bool = True):
-  """Evaluates the run's latest parameters; returns a dict of results (host floats/lists)."""
+def evaluate_run(
+  run_dir: str, episodes: int, seed: int = 12345, deterministic: bool = True, kind: str = "params"
+):
+  """Evaluates the run's latest parameters of ``kind`` ('params', or 'best': those of the best
+  eval so far); returns a dict of results (host floats/lists)."""
   import jax
   import numpy as np
 
@@ -41,12 +47,12 @@ def evaluate_run(run_dir: str, episodes: int, seed: int = 12345, deterministic: 
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
 
-  env, _, cfg = checkpoint.load_policy(run_dir, deterministic)
+  env, _, cfg = checkpoint.load_policy(run_dir, deterministic, kind)
   sac = sac_config.SACConfig(**checkpoint._tuples(cfg["sac"]))
   networks = sac_train.make_networks(env, sac)
-  step = checkpoint.latest_step(run_dir, "params")
+  step = checkpoint.latest_step(run_dir, kind)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  params = checkpoint.restore_tree(run_dir, "params", step, like)
+  params = checkpoint.restore_tree(run_dir, kind, step, like)
   evaluator = acting.make_evaluator(
     env,
     networks,
@@ -86,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"impjax eval: error: no run folder {args.run_dir}", file=sys.stderr)
     return 2
   try:
-    r = evaluate_run(args.run_dir, args.episodes, args.seed, not args.stochastic)
+    r = evaluate_run(
+      args.run_dir, args.episodes, args.seed, not args.stochastic, "best" if args.best else "params"
+    )
   except FileNotFoundError as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2

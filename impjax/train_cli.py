@@ -155,6 +155,38 @@ def run(args: argparse.Namespace) -> int:
     return _error(str(e))
 
 
+class BestEval:
+  """Tracks the best eval success; `take_improvement()` is True once after each new best.
+
+  Training saves the parameters of that eval under `RUN/best/` (`impjax eval RUN --best`), so
+  a run whose success later degrades keeps its best policy; `params/` keeps only the latest.
+  """
+
+  def __init__(self, best: float = -math.inf):
+    self.best = best
+    self._improved = False
+
+  def update(self, success: float) -> None:
+    if math.isfinite(success) and success > self.best:
+      self.best, self._improved = float(success), True
+
+  def take_improvement(self) -> bool:
+    improved, self._improved = self._improved, False
+    return improved
+
+
+def _best_success(out: str) -> float:
+  """The best eval success logged so far in a run folder (-inf if none)."""
+  from impjax.run_logging import read_metrics
+
+  try:
+    values = [r["eval/episode_success"] for r in read_metrics(out) if "eval/episode_success" in r]
+  except FileNotFoundError:
+    return -math.inf
+  finite = [v for v in values if math.isfinite(v)]
+  return max(finite) if finite else -math.inf
+
+
 def _walltime_at(out: str, epoch: int | None) -> float:
   """Total training wall-clock logged at ``epoch`` (the last record if that one is missing)."""
   from impjax.run_logging import read_metrics
@@ -220,7 +252,11 @@ def _train(
   last = {"steps": 0}
   t_start = time.time()
 
+  best = BestEval(_best_success(out) if resume else -math.inf)
+
   def progress_fn(env_steps: int, metrics: dict) -> None:
+    if "eval/episode_success" in metrics:
+      best.update(metrics["eval/episode_success"])
     metrics = {
       **metrics,
       "training/walltime_total": walltime_offset + metrics.get("training/walltime", 0.0),
@@ -246,6 +282,8 @@ def _train(
 
   def params_fn(epoch: int, env_steps: int, params) -> None:
     checkpoint.save_tree(out, "params", epoch, params)
+    if best.take_improvement():
+      checkpoint.save_tree(out, "best", epoch, params, keep=1)
 
   def state_fn(epoch: int, env_steps: int, state) -> None:
     checkpoint.save_tree(out, "checkpoints", epoch, {"state": state, "env_steps": env_steps})

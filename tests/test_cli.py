@@ -77,3 +77,40 @@ def test_eval_compresses_repeated_primitives():
   seq = ["grasp", "reach"] + ["atomic"] * 3 + ["reach", "atomic"]
   assert format_sequence(seq) == "grasp -> reach -> atomic x3 -> reach -> atomic"
   assert format_sequence([]) == ""
+
+
+def test_best_eval_tracking(tmp_path):
+  import json
+  import math
+
+  from impjax import train_cli
+
+  best = train_cli.BestEval()
+  seen = []
+  for success in (0.0, 0.5, 0.4, 0.5, float("nan"), 0.9, 0.1):
+    best.update(success)
+    seen.append(best.take_improvement())
+  # A new best only on strict improvement (the first crossing is kept), never on NaN.
+  assert seen == [True, True, False, False, False, True, False] and best.best == 0.9
+  assert not best.take_improvement()
+  # On --resume the best so far comes from the log.
+  rows = [{"env_steps": 1}] + [
+    {"env_steps": i + 2, "eval/episode_success": v} for i, v in enumerate([0.3, 0.7, 0.2])
+  ]
+  (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+  assert train_cli._best_success(str(tmp_path)) == 0.7
+  assert train_cli._best_success(str(tmp_path / "none")) == -math.inf
+
+
+def test_eval_best_without_best_params_is_an_error(tmp_path):
+  import dataclasses
+
+  from impjax import checkpoint
+  from impjax.agents import config
+
+  sac = dataclasses.asdict(config.fast())
+  checkpoint.write_config(
+    str(tmp_path), {"task": "lift", "method": "imp-hrl", "env_overrides": {}, "sac": sac}
+  )
+  out = _impjax("eval", str(tmp_path), "--best", timeout=600)
+  assert out.returncode == 2 and "best/ is empty" in out.stderr
