@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import os
 import sys
 
@@ -100,13 +101,18 @@ def run(args: argparse.Namespace) -> int:
     return 2
   print(f"run {r['run_dir']} (params of epoch {r['params_epoch']}), {r['episodes']} episodes")
   print(f"  success rate        {100 * r['success_rate']:.1f} %")
-  print(f"  max interaction F   {r['max_force_mean']:.1f} ± {r['max_force_std']:.1f} N (successes)")
+  if math.isfinite(r["max_force_mean"]):
+    force = f"{r['max_force_mean']:.1f} ± {r['max_force_std']:.1f} N (successes)"
+  else:
+    force = "n/a (no successful episode)"
+  print(f"  max interaction F   {force}")
   print(f"  compositionality    {r['compositionality']:.3f}")
   if "mean_stiffness" in r:
     k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
     print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
   print(f"  mean return         {r['mean_episode_return']:.2f}")
-  print("  sample primitive sequences:")
+  if r["sample_sequences"]:
+    print("  sample primitive sequences:")
   for s in r["sample_sequences"]:
     print("   ", format_sequence(s))
   path = args.out or os.path.join(args.run_dir, "eval.json")
