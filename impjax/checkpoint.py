@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -78,8 +78,16 @@ def read_config(run_dir: str) -> dict:
     return json.load(f)
 
 
-def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
-  """(env, policy(obs, key) -> action, config) from a run folder's latest parameters."""
+class RunParams(NamedTuple):
+  env: Any
+  networks: Any
+  params: Any
+  step: int
+  config: dict
+
+
+def load_params(run_dir: str, kind: str = "params") -> RunParams:
+  """The env, networks and latest ``kind`` parameters ('params' or 'best') of a run folder."""
   import envs_mjx
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
@@ -92,9 +100,16 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   if step is None:
     raise FileNotFoundError(f"{run_dir} has no saved parameters yet ({kind}/ is empty)")
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  params = restore_tree(run_dir, kind, step, like)
-  make_policy = sac_train.make_policy_factory(networks)
-  return env, make_policy(params, deterministic=deterministic), cfg
+  return RunParams(env, networks, restore_tree(run_dir, kind, step, like), step, cfg)
+
+
+def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
+  """(env, policy(obs, key) -> action, config) from a run folder's latest parameters."""
+  from impjax.agents import train as sac_train
+
+  run = load_params(run_dir, kind)
+  make_policy = sac_train.make_policy_factory(run.networks)
+  return run.env, make_policy(run.params, deterministic=deterministic), run.config
 
 
 def _tuples(d: dict) -> dict:

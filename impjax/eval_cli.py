@@ -45,15 +45,8 @@ def evaluate_run(
 
   from impjax import checkpoint, metrics
   from impjax.agents import acting
-  from impjax.agents import config as sac_config
-  from impjax.agents import train as sac_train
 
-  env, _, cfg = checkpoint.load_policy(run_dir, deterministic, kind)
-  sac = sac_config.SACConfig(**checkpoint._tuples(cfg["sac"]))
-  networks = sac_train.make_networks(env, sac)
-  step = checkpoint.latest_step(run_dir, kind)
-  like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  params = checkpoint.restore_tree(run_dir, kind, step, like)
+  env, networks, params, step, _ = checkpoint.load_params(run_dir, kind)
   evaluator = acting.make_evaluator(
     env,
     networks,
