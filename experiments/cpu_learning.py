@@ -60,7 +60,9 @@ def report(out: str, target: float) -> dict:
       f"{r['env_steps']:>10} {r['walltime_s']:>8.0f} {100 * r['success']:>7.1f}% "
       f"{r['return']:>8.2f} {r['primitive_calls']:>6.1f}"
     )
-  reached = next((r for r in rows if r["success"] >= target - 1e-9), None)
+  from impjax.metrics import reaches_target
+
+  reached = next((r for r in rows if reaches_target(r["success"], target)), None)
   summary = {"target": target, "reached": reached, "curve": rows, "train_args": TRAIN_ARGS}
   with open(os.path.join(out, "curve.json"), "w") as f:
     json.dump(summary, f, indent=2)

@@ -265,6 +265,7 @@ def run_experiment(
   """
   import jax
 
+  from impjax import metrics as metrics_lib
   from impjax.agents import acting
   from impjax.agents import train as sac_train
 
@@ -323,7 +324,12 @@ def run_experiment(
       replica_seeds=chunk,
       time_limit_s=time_limit_s,
       stop_fn=(
-        (lambda m: bool(np.all(np.asarray(m["eval/episode_success"]) >= success_target - 1e-9)))
+        (
+          lambda m: all(
+            metrics_lib.reaches_target(v, success_target)
+            for v in np.ravel(m["eval/episode_success"])
+          )
+        )
         if stop_at_success
         else None
       ),
@@ -369,8 +375,6 @@ def run_experiment(
     "success": bool(t["success"][0] > 0.5),
     "control_dt": control_dt,
   }
-  from impjax import metrics as metrics_lib
-
   tts = [
     metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
     for wall, succ in zip(walltime, successes, strict=True)

@@ -122,16 +122,22 @@ class Convergence(NamedTuple):
   plateau: float
 
 
+def reaches_target(value: float, target: float) -> bool:
+  """``value >= target`` for success fractions, with a small tolerance for float rounding of
+  fractions like 17/20; NaN never reaches."""
+  return bool(np.isfinite(value) and value >= target - 1e-9)
+
+
 def first_reaching(
   steps: Sequence[float], walltime: Sequence[float], values: Sequence[float], target: float
 ) -> tuple[float | None, float | None]:
   """(step, wall-clock) of the first curve point with ``value >= target``; (None, None) if none.
 
-  Time-to-success: the first eval at which the success rate reaches the target (a small
-  tolerance absorbs float rounding of fractions like 17/20).
+  Time-to-success: the first eval at which the success rate reaches the target
+  (`reaches_target`).
   """
   for x, w, v in zip(steps, walltime, values, strict=True):
-    if np.isfinite(v) and v >= target - 1e-9:
+    if reaches_target(v, target):
       return float(x), float(w)
   return None, None
 

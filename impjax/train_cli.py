@@ -218,6 +218,7 @@ def _train(
   from impjax import checkpoint
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
+  from impjax.metrics import reaches_target
   from impjax.run_logging import RunLogger
 
   restore = None
@@ -308,7 +309,7 @@ def _train(
       restore_state_fn=restore_fn if resume else None,
       time_limit_s=time_limit_s,
       stop_fn=(
-        (lambda m: m["eval/episode_success"] >= stop_at_success - 1e-9)
+        (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
         if stop_at_success is not None
         else None
       ),
@@ -334,7 +335,7 @@ def _train(
   if metrics.get("training/stopped_early"):
     why = (
       f"eval success reached {stop_at_success}"
-      if stop_at_success is not None and success >= stop_at_success - 1e-9
+      if stop_at_success is not None and reaches_target(success, stop_at_success)
       else f"time limit {time_limit_s} s"
     )
     print(f"stopped early: {why}")

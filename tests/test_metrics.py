@@ -146,3 +146,8 @@ def test_first_reaching_success_target():
   # 17/20 = 0.85 reaches a 0.85 target despite float rounding; NaN points are skipped.
   assert metrics.first_reaching(steps, wall, [np.nan, 17 / 20, 0.0, 0.0], 0.85) == (20.0, 2.0)
   assert metrics.first_reaching(steps, wall, [0.1, 0.2, 0.3, 0.4], 1.0) == (None, None)
+
+
+def test_reaches_target_tolerates_rounding_not_nan():
+  assert metrics.reaches_target(17 / 20, 0.85) and metrics.reaches_target(1.0, 1.0)
+  assert not metrics.reaches_target(0.84, 0.85) and not metrics.reaches_target(np.nan, 0.0)
