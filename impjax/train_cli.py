@@ -175,26 +175,25 @@ class BestEval:
     return improved
 
 
-def _best_success(out: str) -> float:
-  """The best eval success logged so far in a run folder (-inf if none)."""
+def _logged_rows(out: str) -> list[dict]:
+  """The run folder's metrics.jsonl records ([] before the first epoch)."""
   from impjax.run_logging import read_metrics
 
   try:
-    values = [r["eval/episode_success"] for r in read_metrics(out) if "eval/episode_success" in r]
+    return read_metrics(out)
   except FileNotFoundError:
-    return -math.inf
+    return []
+
+
+def _best_success(rows: list[dict]) -> float:
+  """The best eval success among logged records (-inf if none)."""
+  values = [r["eval/episode_success"] for r in rows if "eval/episode_success" in r]
   finite = [v for v in values if math.isfinite(v)]
   return max(finite) if finite else -math.inf
 
 
-def _walltime_at(out: str, epoch: int | None) -> float:
+def _walltime_at(rows: list[dict], epoch: int | None) -> float:
   """Total training wall-clock logged at ``epoch`` (the last record if that one is missing)."""
-  from impjax.run_logging import read_metrics
-
-  try:
-    rows = read_metrics(out)
-  except FileNotFoundError:
-    return 0.0
   at = [r for r in rows if r.get("training/epoch") == epoch] or rows[-1:]
   if not at:
     return 0.0
@@ -247,13 +246,14 @@ def _train(
   total = run_cfg["env_steps"]
   # Wall-clock across resumes: `training/walltime` restarts with each process, so the log also
   # gets `training/walltime_total`, continued from the checkpointed epoch's record.
-  walltime_offset = _walltime_at(out, restore) if resume else 0.0
+  logged = _logged_rows(out) if resume else []
+  walltime_offset = _walltime_at(logged, restore)
   logger = RunLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
   last = {"steps": 0}
   t_start = time.time()
 
-  best = BestEval(_best_success(out) if resume else -math.inf)
+  best = BestEval(_best_success(logged))
 
   def progress_fn(env_steps: int, metrics: dict) -> None:
     if "eval/episode_success" in metrics:

@@ -65,10 +65,11 @@ def test_walltime_continues_across_resume(tmp_path):
      "training/walltime_total": 11.0},
   ]  # fmt: skip
   (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-  assert train_cli._walltime_at(str(tmp_path), 2) == 9.0
-  assert train_cli._walltime_at(str(tmp_path), 3) == 11.0
-  assert train_cli._walltime_at(str(tmp_path), 7) == 11.0  # epoch not logged: the last record
-  assert train_cli._walltime_at(str(tmp_path / "none"), 1) == 0.0
+  logged = train_cli._logged_rows(str(tmp_path))
+  assert train_cli._walltime_at(logged, 2) == 9.0
+  assert train_cli._walltime_at(logged, 3) == 11.0
+  assert train_cli._walltime_at(logged, 7) == 11.0  # epoch not logged: the last record
+  assert train_cli._walltime_at(train_cli._logged_rows(str(tmp_path / "none")), 1) == 0.0
 
 
 def test_eval_compresses_repeated_primitives():
@@ -98,8 +99,8 @@ def test_best_eval_tracking(tmp_path):
     {"env_steps": i + 2, "eval/episode_success": v} for i, v in enumerate([0.3, 0.7, 0.2])
   ]
   (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-  assert train_cli._best_success(str(tmp_path)) == 0.7
-  assert train_cli._best_success(str(tmp_path / "none")) == -math.inf
+  assert train_cli._best_success(train_cli._logged_rows(str(tmp_path))) == 0.7
+  assert train_cli._best_success(train_cli._logged_rows(str(tmp_path / "none"))) == -math.inf
 
 
 def test_eval_best_without_best_params_is_an_error(tmp_path):
