@@ -29,6 +29,10 @@ TRAIN_ARGS = [
   "--sac", "updates_per_epoch=128",
   "--sac", "batch_size=256",
   "--sac", "prefill_env_steps=4096",
+  # Stability: without these the first run peaked at 90.6 % and then collapsed to 6 % as
+  # alpha_s climbed from 1 to 3.9 (docs/results.md, "CPU learning benchmark").
+  "--sac", "max_alpha=1.0",
+  "--sac", "max_grad_norm=10.0",
 ]  # fmt: skip
 
 

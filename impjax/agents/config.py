@@ -24,6 +24,10 @@ class SACConfig:
   alpha_learning_rate: float = 3e-4
   max_grad_norm: float | None = None  # None: no clipping (MAPLE)
   init_log_alpha: float = 0.0
+  # Upper bound on both temperatures (None: unbounded, MAPLE). Once the task pays, the Q gaps
+  # between primitives grow and the discrete entropy target drives alpha_s up with them until
+  # the entropy bonus rivals the task reward; a cap keeps the bonus below it.
+  max_alpha: float | None = None
   # SAC.
   batch_size: int = 512  # global, split over devices
   tau: float = 5e-3
@@ -44,6 +48,10 @@ class SACConfig:
   target_entropy_p: float | None = None  # None: -max_param_dim
   init_target_entropy_p: float = 0.0
   entropy_schedule_epochs: int = 20
+
+  def __post_init__(self):
+    if self.max_alpha is not None and not self.max_alpha > 0:
+      raise ValueError(f"max_alpha must be positive (or None for no cap), got {self.max_alpha}")
 
   def rollout_steps(self, num_envs: int) -> int:
     """Control steps every env takes per epoch (a multiple of `num_chunks`)."""

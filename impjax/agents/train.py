@@ -224,6 +224,8 @@ def make_sgd_step(
     log_alpha, alpha_opt = apply(
       optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
     )
+    if config.max_alpha is not None:
+      log_alpha = jax.tree.map(lambda la: jnp.minimum(la, math.log(config.max_alpha)), log_alpha)
     tau = config.tau
     target_q_params = jax.tree.map(
       lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
