@@ -276,6 +276,7 @@ class PandaPrimitiveEnv:
       posture=jnp.asarray(HOME_QPOS),
       nullspace_kp=ctrl.nullspace_kp,
       torque_limit=jnp.asarray(TORQUE_LIMIT),
+      inverse=ctrl.inverse,
     )
 
   def interaction_force(self, d: mjx.Data) -> jax.Array:

@@ -93,6 +93,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument(
     "--plot", type=pathlib.Path, default=None, help="throughput-vs-batch-size figure (PNG)"
   )
+  parser.add_argument(
+    "--env",
+    action="append",
+    default=[],
+    metavar="KEY=VALUE",
+    help="env config override (repeatable), as impjax train's, e.g. --env inverse=lapack",
+  )
   parser.add_argument("--seed", type=int, default=0)
 
 
@@ -698,12 +705,16 @@ def run(args: argparse.Namespace) -> int:
   from tqdm import tqdm
 
   import envs_mjx
+  from impjax.train_cli import _parse_kv
 
+  overrides = _parse_kv(args.env, "env")
   tasks = envs_mjx.names() if args.all else [args.task]
   sizes = _batch_sizes(args)
   device = device_description()
   print(f"device: {device}")
   print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+  if overrides:
+    print(f"env overrides: {overrides}")
   rows: list[dict[str, Any]] = []
 
   guard = emitter_guard()
@@ -738,7 +749,7 @@ def run(args: argparse.Namespace) -> int:
       continue
     bar.set_postfix_str(f"{task} x{n}")
     if task not in envs:
-      env = envs_mjx.make(task)
+      env = envs_mjx.make(task, **overrides)
       reset = jax.jit(jax.vmap(env.reset))
       t = time.perf_counter()
       base = _block(reset(jax.random.split(jax.random.PRNGKey(args.seed), NUM_DISTINCT_RESETS)))
@@ -761,7 +772,7 @@ def run(args: argparse.Namespace) -> int:
           rows.append(_row(task, name, n, n_substeps=env.n_substeps, steps=args.steps, **r))
         bar.set_postfix_str(f"{task} x{n}: env control_step, backend c")
         if task not in c_envs:
-          env_c = envs_mjx.make(task, backend="c")
+          env_c = envs_mjx.make(task, **{**overrides, "backend": "c"})
           keys = jax.random.split(jax.random.PRNGKey(args.seed), NUM_DISTINCT_RESETS)
           c_envs[task] = (env_c, _block(jax.jit(jax.vmap(env_c.reset))(keys)))
         env_c, base_c = c_envs[task]
@@ -786,7 +797,7 @@ def run(args: argparse.Namespace) -> int:
   else:
     train_sizes = sorted({sizes[0], sizes[-1]}) if args.all else []
   for task in tasks if train_sizes else []:
-    env = envs[task][0] if task in envs else envs_mjx.make(task)
+    env = envs[task][0] if task in envs else envs_mjx.make(task, **overrides)
     tqdm.write(f"{task}: SAC updates")
     rows.append(_row(task, "sac", 0, **bench_sac_updates(env, args)))
     for n in train_sizes:
@@ -827,7 +838,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {plot}")
   if args.json is not None:
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"device": device, "rows": rows}, indent=2) + "\n")
+    out = {"device": device, "env_overrides": overrides, "rows": rows}
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {args.json}")
   return 0
 

@@ -18,6 +18,8 @@ XLA code: unrolled column-Cholesky and substitution loops, and JAX's own blocked
 (``jax._src.lax.linalg._lu_python``, its fallback for platforms without LAPACK). It vectorises
 across the batch and runs as fast as the LAPACK loop or faster (docs/benchmarks.md). Larger
 matrices and other platforms keep their lowerings. ``IMPJAX_KEEP_LAPACK=1`` skips it.
+``IMPJAX_SMALL_LINALG=cpu,cuda`` also installs it for CUDA (an experiment: MJX's own Cholesky
+factorisations as fused XLA code instead of cuSOLVER calls; docs/benchmarks.md has the figures).
 It relies on jax internals (``jax._src``), checked on jax 0.10.2; if they moved it warns and
 does nothing.
 """
@@ -78,9 +80,12 @@ def install() -> bool:
     from jax._src.interpreters import mlir
     from jax._src.lax import linalg
 
-    cpu = mlir._platform_specific_lowerings["cpu"]
+    platforms = [p for p in os.environ.get("IMPJAX_SMALL_LINALG", "cpu").split(",") if p]
+    prims = (linalg.cholesky_p, linalg.triangular_solve_p, linalg.lu_p)
     originals = {
-      p: cpu[p].rule for p in (linalg.cholesky_p, linalg.triangular_solve_p, linalg.lu_p)
+      (prim, platform): mlir._platform_specific_lowerings[platform][prim].rule
+      for platform in platforms
+      for prim in prims
     }
     lu_generic = linalg._lu_python
   except (ImportError, AttributeError, KeyError) as e:  # jax internals moved
@@ -93,8 +98,8 @@ def install() -> bool:
     linalg.lu_p: mlir.lower_fun(lu_generic, multiple_results=True),
   }
 
-  def make_rule(prim):
-    original, replacement = originals[prim], small[prim]
+  def make_rule(prim, platform):
+    original, replacement = originals[prim, platform], small[prim]
 
     def rule(ctx, *args, **params):
       if max(ctx.avals_in[0].shape[-2:]) <= MAX_N:
@@ -104,8 +109,8 @@ def install() -> bool:
 
     return rule
 
-  for prim in originals:
-    mlir.register_lowering(prim, make_rule(prim), platform="cpu")
+  for prim, platform in originals:
+    mlir.register_lowering(prim, make_rule(prim, platform), platform=platform)
   _installed = True
   return True
 

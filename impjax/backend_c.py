@@ -334,6 +334,7 @@ class CPhysics:
       posture=jnp.asarray(self.posture),
       nullspace_kp=ctrl.nullspace_kp,
       torque_limit=jnp.asarray(self.torque_limit),
+      inverse=ctrl.inverse,
     )
 
   def substep(

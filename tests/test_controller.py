@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from impjax.control import (
+  ControllerConfig,
   adaptive_stiffness_step,
   consumed_energy,
   critical_damping,
@@ -22,7 +23,7 @@ BIG = np.full(7, 1e6)  # torque limit that never binds
 def _torque(**kw) -> np.ndarray:
   kw.setdefault("torque_limit", BIG)
   kw.setdefault("damping_ratio", 1.0)
-  kw = {k: v if isinstance(v, float) else jnp.asarray(v, jnp.float32) for k, v in kw.items()}
+  kw = {k: v if isinstance(v, (float, str)) else jnp.asarray(v, jnp.float32) for k, v in kw.items()}
   return np.asarray(operational_space_torque(**kw), np.float64)
 
 
@@ -102,8 +103,9 @@ def _numpy_reference(jacp, jacr, mass, bias, q, qvel, pos, rot, tpos, trot, kp, 
   return jacp.T @ lam_p @ force + jacr.T @ lam_r @ moment + bias + null.T @ posture
 
 
+@pytest.mark.parametrize("inverse", ["unrolled", "lapack"])
 @pytest.mark.parametrize("nullspace_kp", [10.0, 0.0])
-def test_torque_matches_numpy_reference_random(nullspace_kp):
+def test_torque_matches_numpy_reference_random(nullspace_kp, inverse):
   rng = np.random.default_rng(1)
   n = 7
   a = rng.normal(size=(n, n))
@@ -132,7 +134,7 @@ def test_torque_matches_numpy_reference_random(nullspace_kp):
     args["target_pos"], args["target_rot"], args["stiffness_pos"], args["stiffness_rot"], 1.0,
     args["posture"], nullspace_kp,
   )  # fmt: skip
-  tau = _torque(**args, nullspace_kp=nullspace_kp)
+  tau = _torque(**args, nullspace_kp=nullspace_kp, inverse=inverse)
   np.testing.assert_allclose(tau, expected, rtol=2e-3, atol=2e-3 * np.abs(expected).max())
   if nullspace_kp == 0.0:
     return
@@ -144,6 +146,27 @@ def test_torque_matches_numpy_reference_random(nullspace_kp):
   assert np.linalg.norm(posture_part) > 1.0
   task_acc = jac @ np.linalg.solve(mass, posture_part)
   assert np.abs(task_acc).max() < 1e-3 * np.linalg.norm(np.linalg.solve(mass, posture_part))
+
+
+@pytest.mark.parametrize("n", [3, 6, 7])
+def test_small_spd_inverse_matches_numpy(n):
+  from impjax.control.impedance import small_spd_inverse
+
+  rng = np.random.default_rng(n)
+  # Batch of SPD matrices with condition numbers up to ~1e4, as J M^-1 J^T near a singularity.
+  q, _ = np.linalg.qr(rng.normal(size=(5, n, n)))
+  eig = np.exp(rng.uniform(np.log(1e-2), np.log(1e2), (5, n)))
+  a = np.einsum("bij,bj,bkj->bik", q, eig, q)
+  inv = np.asarray(small_spd_inverse(jnp.asarray(a, jnp.float32)), np.float64)
+  expected = np.linalg.inv(a)
+  np.testing.assert_allclose(inv, expected, atol=2e-4 * np.abs(expected).max(axis=(1, 2)).max())
+  np.testing.assert_allclose(np.einsum("bij,bjk->bik", a, inv), np.broadcast_to(np.eye(n), a.shape),
+                             atol=5e-4)  # fmt: skip
+
+
+def test_unknown_inverse_is_rejected():
+  with pytest.raises(ValueError, match="unrolled"):
+    ControllerConfig(inverse="qr")
 
 
 def test_torque_clipped_at_limits():

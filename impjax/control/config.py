@@ -17,6 +17,9 @@ class ControllerConfig:
   k_max: float = 300.0
   damping_ratio: float = 1.0  # D = 2 * zeta * sqrt(K); zeta = 1 is the paper's D = 2 sqrt(K)
   k_roll_pitch: float = 150.0  # gripper held pointing down
+  # Small SPD inverses of the torque law: "unrolled" (fused elementwise code) or "lapack"
+  # (jnp.linalg.inv, the batched LU custom call); kept selectable for the GPU before/after.
+  inverse: str = "unrolled"
   nullspace_kp: float = 10.0  # robosuite's posture term: M (kp (q0 - q) - 2 sqrt(kp) qd)
   # Adaptive law K <- clip(K + dt (beta |eps| - gamma E)): beta in 1/(s^3 m) (1/(s^3 rad) for
   # yaw), gamma in 1/(s^3 J). beta = gamma = 0 gives a fixed-gain primitive.
@@ -30,3 +33,7 @@ class ControllerConfig:
   max_pos_step: float = 0.08  # m per control step
   max_yaw_step: float = 0.3  # rad per control step
   fixed_stiffness: float = 150.0  # MAPLE mode: K fixed here
+
+  def __post_init__(self):
+    if self.inverse not in ("unrolled", "lapack"):
+      raise ValueError(f"controller.inverse must be 'unrolled' or 'lapack', got {self.inverse!r}")

@@ -39,10 +39,34 @@ def yaw_of(rot: jax.Array) -> jax.Array:
   return jnp.arctan2(rot[1, 0], rot[0, 0])
 
 
-def _sym_inv(a: jax.Array, eps: float = 1e-6) -> jax.Array:
+INVERSES = ("unrolled", "lapack")
+
+
+def small_spd_inverse(a: jax.Array) -> jax.Array:
+  """Inverse of small symmetric positive definite matrices by unrolled Gauss-Jordan.
+
+  No pivoting (an SPD matrix's pivots are its Schur complements, all positive). Pure
+  elementwise XLA, so on GPU it fuses into the controller's kernels, where ``jnp.linalg.inv``
+  is a batched cuSOLVER/cuBLAS LU call per matrix size (see docs/benchmarks.md).
+  """
+  n = a.shape[-1]
+  aug = jnp.concatenate([a, jnp.broadcast_to(jnp.eye(n, dtype=a.dtype), a.shape)], axis=-1)
+  for k in range(n):
+    row = aug[..., k, :] / aug[..., k, k : k + 1]
+    aug = aug - aug[..., :, k : k + 1] * row[..., None, :]
+    aug = aug.at[..., k, :].set(row)
+  return aug[..., n:]
+
+
+def _sym_inv(a: jax.Array, eps: float = 1e-6, inverse: str = "unrolled") -> jax.Array:
   """Inverse of a symmetric PSD matrix, regularised near singularities (robosuite uses pinv)."""
   n = a.shape[-1]
-  return jnp.linalg.inv(a + eps * jnp.eye(n, dtype=a.dtype))
+  a = a + eps * jnp.eye(n, dtype=a.dtype)
+  if inverse == "unrolled":
+    return small_spd_inverse(a)
+  if inverse == "lapack":
+    return jnp.linalg.inv(a)
+  raise ValueError(f"unknown inverse {inverse!r}; valid: {INVERSES}")
 
 
 def operational_space_torque(
@@ -63,6 +87,7 @@ def operational_space_torque(
   posture: jax.Array,
   nullspace_kp: float,
   torque_limit: jax.Array,
+  inverse: str = "unrolled",
 ) -> jax.Array:
   """Joint torques of the impedance law for an n-joint arm.
 
@@ -76,8 +101,10 @@ def operational_space_torque(
     stiffness_pos, stiffness_rot: (3,) mass-normalised stiffness per world axis.
     posture: (n,) nullspace posture target.
     torque_limit: (n,) symmetric limits.
+    inverse: how the four small SPD inverses are taken, "unrolled" (``small_spd_inverse``)
+      or "lapack" (``jnp.linalg.inv``); the same law either way, to float rounding.
   """
-  m_inv = _sym_inv(mass_matrix)
+  m_inv = _sym_inv(mass_matrix, inverse=inverse)
   vel = jacp @ qvel
   omega = jacr @ qvel
   damping_pos = critical_damping(stiffness_pos, damping_ratio)
@@ -86,9 +113,9 @@ def operational_space_torque(
   torque = stiffness_rot * orientation_error(target_rot, rot) - damping_rot * omega
 
   jac = jnp.concatenate([jacp, jacr], axis=0)
-  lambda_full = _sym_inv(jac @ m_inv @ jac.T)
-  lambda_pos = _sym_inv(jacp @ m_inv @ jacp.T)
-  lambda_rot = _sym_inv(jacr @ m_inv @ jacr.T)
+  lambda_full = _sym_inv(jac @ m_inv @ jac.T, inverse=inverse)
+  lambda_pos = _sym_inv(jacp @ m_inv @ jacp.T, inverse=inverse)
+  lambda_rot = _sym_inv(jacr @ m_inv @ jacr.T, inverse=inverse)
   wrench = jnp.concatenate([lambda_pos @ force, lambda_rot @ torque])
 
   # Nullspace posture term, projected so it does not disturb the task space.
