@@ -10,7 +10,9 @@ stiffness and running primitive at every control step) of the first seed.
 ``impjax reproduce --ablation --task wipe`` runs appendix A (case1..3 vs imp-hrl).
 
 Run folder (``--out``): ``results/<task>-<method>.json`` (everything measured; an existing one
-is reused unless ``--force``), ``params/<task>-<method>/`` (final params, leading seed axis)
+is reused unless ``--force``; one saved right after training, marked ``"final_eval":
+"pending"``, is finished from the saved params without retraining, so a run cut off during its
+final evaluation keeps its curves), ``params/<task>-<method>/`` (final params, leading seed axis)
 and the report: ``success_table.{md,json}``, ``max_force.{png,json}``,
 ``compositionality.{png,json}``, ``learning_curves.{png,json}``, ``stiffness_profiles.png``
 (and ``ablation.{png,md,json}``). ``--report-only`` redraws the report from ``results/``.
@@ -155,14 +157,39 @@ def run(args: argparse.Namespace) -> int:
   except (ValueError, TypeError) as e:
     return _error(str(e))
   seeds = [args.seed_offset + i for i in range(args.seeds)]
+  run_info = dict(
+    preset=args.preset,
+    env_overrides=env_overrides,
+    sac_overrides=sac_overrides,
+    sac=dataclasses.asdict(sac),
+  )
   t_start = time.time()
   for task in tasks:
     for method in methods:
       path = result_path(out, task, method)
+      params_dir = os.path.join(out, "params", f"{task}-{method}")
+      existing = None
       if os.path.exists(path) and not args.force:
-        print(f"{task}/{method}: reusing {path} (--force retrains)")
-        continue
+        with open(path) as f:
+          existing = json.load(f)
+        if existing.get("final_eval") != "pending":
+          print(f"{task}/{method}: reusing {path} (--force retrains)")
+          continue
       env = envs_mjx.make(task, method=method, **env_overrides)
+      final_kw = dict(
+        num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+        success_episodes=args.success_episodes,
+        force_episodes=args.force_episodes,
+        comp_runs=args.comp_runs,
+      )
+      if existing is not None:  # trained earlier, cut off before or during its final eval
+        print(f"{task}/{method}: trained earlier; final evaluation from {params_dir}")
+        params = load_seed_params(params_dir, env, sac, len(existing["seeds"]))
+        result = final_evaluation(env, sac, existing, params, **final_kw)
+        save_result(out, result)
+        s = np.asarray(result["success"]["per_seed"])
+        print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
+        continue
       print(f"{task}/{method}: training seeds {seeds} ({args.env_steps} env steps each)")
 
       def progress(env_steps: int, metrics: dict, task=task, method=method) -> None:
@@ -186,12 +213,9 @@ def run(args: argparse.Namespace) -> int:
         seeds=seeds,
         num_envs=args.num_envs,
         num_env_steps=args.env_steps,
-        num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
         eval_every=args.eval_every,
         curve_episodes=args.curve_episodes,
-        success_episodes=args.success_episodes,
-        force_episodes=args.force_episodes,
-        comp_runs=args.comp_runs,
+        **final_kw,
         seed_batch=args.seed_batch or None,
         control_dt=env.config.control_dt,
         progress_fn=progress,
@@ -200,15 +224,10 @@ def run(args: argparse.Namespace) -> int:
         ),
         stop_at_success=args.stop_at_success,
         time_limit_s=args.time_limit,
-        params_dir=os.path.join(out, "params", f"{task}-{method}"),
+        params_dir=params_dir,
+        on_trained=lambda trained: save_result(out, {**trained, "run": run_info}),
       )
-      result["run"] = dict(
-        preset=args.preset,
-        env_overrides=env_overrides,
-        sac_overrides=sac_overrides,
-        sac=dataclasses.asdict(sac),
-      )
-      save_result(out, result)
+      save_result(out, {**result, "run": run_info})
       s = np.asarray(result["success"]["per_seed"])
       print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
   results = load_results(out)
@@ -246,6 +265,7 @@ def run_experiment(
   success_target: float = 1.0,
   stop_at_success: bool = False,
   time_limit_s: float | None = None,
+  on_trained: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
   """Trains one (task, method) over ``seeds`` and evaluates it; returns a JSON-able dict.
 
@@ -262,6 +282,9 @@ def run_experiment(
   ``time_to_success`` (per seed the env steps and wall-clock of the first curve eval whose
   success reaches ``success_target``, None if none did). ``stop_at_success`` ends training once
   every seed of a batch has reached it; ``time_limit_s`` bounds each batch's training time.
+  ``on_trained(result)`` receives the result once training is done and the params are saved,
+  before the final evaluation (its keys are `pending_final_eval`'s placeholders), so a run cut
+  off during the final evaluation keeps its curves (``impjax reproduce`` saves it).
   """
   import jax
 
@@ -272,13 +295,9 @@ def run_experiment(
   seeds = [int(s) for s in seeds]
   names = list(getattr(env, "primitive_names", [f"p{i}" for i in range(env.num_primitives)]))
   networks = sac_train.make_networks(env, sac)
-  make = lambda n, trace=False: acting.make_evaluator(  # noqa: E731
-    env, networks, num_envs=n, num_control_steps=num_control_steps, record_trace=trace
+  curve_eval = acting.make_evaluator(
+    env, networks, num_envs=curve_episodes, num_control_steps=num_control_steps
   )
-  curve_eval = make(curve_episodes)
-  success_eval = curve_eval if success_episodes == curve_episodes else make(success_episodes)
-  force_eval = make(force_episodes)
-  trace_eval = make(1, trace=True)
 
   def take(tree: Any, g: int) -> Any:
     return jax.tree.map(lambda x: x[g], tree)
@@ -348,6 +367,121 @@ def run_experiment(
 
     checkpoint.save_tree(os.path.dirname(params_dir), os.path.basename(params_dir), 0, params)
 
+  tts = [
+    metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
+    for wall, succ in zip(walltime, successes, strict=True)
+  ]
+  trained = {
+    "task": task,
+    "method": method,
+    "seeds": seeds,
+    "num_envs": num_envs,
+    "env_steps": env_steps,
+    "wall_s": wall,
+    "control_dt": control_dt,
+    "primitive_names": names,
+    "atomic_ids": [i for i, n in enumerate(names) if n == "atomic"],
+    "curve": {
+      "env_steps": curve_steps,
+      "walltime": walltime,
+      "episode_return": returns,
+      "episode_success": successes,
+      "episodes": curve_episodes,
+    },
+    "time_to_success": {
+      "target": success_target,
+      "env_steps": [t[0] for t in tts],
+      "walltime": [t[1] for t in tts],
+    },
+    **pending_final_eval(seeds, control_dt),
+  }
+  if on_trained is not None:
+    on_trained(trained)
+  return final_evaluation(
+    env,
+    sac,
+    trained,
+    params,
+    num_control_steps=num_control_steps,
+    success_episodes=success_episodes,
+    force_episodes=force_episodes,
+    comp_runs=comp_runs,
+    eval_seed=eval_seed,
+    evaluators={curve_episodes: curve_eval},
+  )
+
+
+def pending_final_eval(seeds: Sequence[int], control_dt: float | None) -> dict[str, Any]:
+  """Placeholders of the final-evaluation keys: a trained but not yet evaluated result.
+
+  The report shows such a result's curves and time-to-success, and "n/a" for success, force,
+  compositionality and stiffness; ``impjax reproduce`` on the same folder runs the missing
+  final evaluation from the saved params instead of retraining.
+  """
+  n = len(seeds)
+  return {
+    "final_eval": "pending",
+    "success": {"per_seed": [math.nan] * n, "episodes": 0},
+    "force": {"max_contact_force": [[]] * n, "success": [[]] * n, "episodes": 0},
+    "mean_stiffness": [[math.nan]] * n,
+    "sequences": [[]] * n,
+    "comp_runs": 0,
+    "samples": [],
+    "samples_successful": 0,
+    "stiffness_profile": {
+      "seed": int(seeds[0]),
+      "stiffness": [],
+      "primitive": [],
+      "success": False,
+      "control_dt": control_dt,
+    },
+  }
+
+
+def final_evaluation(
+  env: Any,
+  sac: Any,
+  result: dict[str, Any],
+  params: Any,
+  *,
+  num_control_steps: int,
+  success_episodes: int = 20,
+  force_episodes: int = 500,
+  comp_runs: int = 30,
+  eval_seed: int = 2025,
+  evaluators: dict[int, Callable] | None = None,
+) -> dict[str, Any]:
+  """``result`` (a trained one, see `pending_final_eval`) with its final evaluation filled in.
+
+  ``params`` has a leading seed axis. Deterministic policies on ``success_episodes`` and
+  ``force_episodes`` freshly randomised episodes per seed, and one traced episode of the
+  first seed; the same keys give the same episodes whether or not training ran in this process.
+  """
+  import jax
+
+  from impjax.agents import acting
+  from impjax.agents import train as sac_train
+
+  networks = sac_train.make_networks(env, sac)
+  evaluators = dict(evaluators or {})
+
+  def make(n: int, trace: bool = False) -> Callable:
+    if not trace and n in evaluators:
+      return evaluators[n]
+    fn = acting.make_evaluator(
+      env, networks, num_envs=n, num_control_steps=num_control_steps, record_trace=trace
+    )
+    if not trace:
+      evaluators[n] = fn
+    return fn
+
+  def take(tree: Any, g: int) -> Any:
+    return jax.tree.map(lambda x: x[g], tree)
+
+  names = result["primitive_names"]
+  seeds = result["seeds"]
+  success_eval, force_eval = make(success_episodes), make(force_episodes)
+  trace_eval = make(1, trace=True)
   key_success, key_force, key_trace = jax.random.split(jax.random.PRNGKey(eval_seed + 1), 3)
   success_per_seed, forces, force_success, sequences, stiffness = [], [], [], [], []
   samples: list[list[str]] = []
@@ -373,28 +507,11 @@ def run_experiment(
     "stiffness": np.asarray(t["stiffness_trace"][0])[:length].tolist(),
     "primitive": [names[p] if p >= 0 else "none" for p in prim],
     "success": bool(t["success"][0] > 0.5),
-    "control_dt": control_dt,
+    "control_dt": result.get("control_dt"),
   }
-  tts = [
-    metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
-    for wall, succ in zip(walltime, successes, strict=True)
-  ]
   return {
-    "task": task,
-    "method": method,
-    "seeds": seeds,
-    "num_envs": num_envs,
-    "env_steps": env_steps,
-    "wall_s": wall,
-    "primitive_names": names,
-    "atomic_ids": [i for i, n in enumerate(names) if n == "atomic"],
-    "curve": {
-      "env_steps": curve_steps,
-      "walltime": walltime,
-      "episode_return": returns,
-      "episode_success": successes,
-      "episodes": curve_episodes,
-    },
+    **result,
+    "final_eval": "done",
     "success": {"per_seed": success_per_seed, "episodes": success_episodes},
     "force": {"max_contact_force": forces, "success": force_success, "episodes": force_episodes},
     "mean_stiffness": stiffness,
@@ -403,12 +520,21 @@ def run_experiment(
     "samples": samples,
     "samples_successful": int(sum(force_success[0][:])) if force_success else 0,
     "stiffness_profile": profile,
-    "time_to_success": {
-      "target": success_target,
-      "env_steps": [t[0] for t in tts],
-      "walltime": [t[1] for t in tts],
-    },
   }
+
+
+def load_seed_params(params_dir: str, env: Any, sac: Any, num_seeds: int) -> Any:
+  """The final params `run_experiment` saved in ``params_dir`` (leading seed axis)."""
+  import jax
+
+  from impjax import checkpoint
+  from impjax.agents import train as sac_train
+
+  networks = sac_train.make_networks(env, sac)
+  keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
+  like = jax.vmap(lambda k: sac_train.init_learner(networks, sac, k).agent_params())(keys)
+  run_dir, kind = os.path.dirname(params_dir), os.path.basename(params_dir)
+  return checkpoint.restore_tree(run_dir, kind, 0, like)
 
 
 def result_path(out: str, task: str, method: str) -> str:

@@ -229,3 +229,34 @@ def test_stop_at_success_and_time_limit(tmp_path):
   paths = reproduce.write_report(reproduce.load_results(out), out)
   table = open(paths["time_to_success.md"]).read()
   assert "| toy | imp-hrl |" in table and "0/1" in table
+
+
+def test_cut_off_final_eval_is_finished_from_saved_params(tmp_path):
+  """A run cut off after training keeps a pending result (curves, time-to-success) that the
+  report shows; finishing it from the saved params gives the uninterrupted run's result."""
+  out = str(tmp_path)
+  params_dir = os.path.join(out, "params", "toy-imp-hrl")
+  kw = dict(TOY, seeds=[0], num_epochs=2, eval_every=1, force_episodes=8, comp_runs=2)
+  pending: dict = {}
+  full = reproduce.run_experiment(
+    ENV, CFG, params_dir=params_dir, on_trained=lambda r: pending.update(copy.deepcopy(r)), **kw
+  )
+  assert pending["final_eval"] == "pending" and full["final_eval"] == "done"
+  assert pending["curve"] == full["curve"] and pending["time_to_success"] == full["time_to_success"]
+  assert np.isnan(pending["success"]["per_seed"]).all()
+
+  reproduce.save_result(out, pending)
+  paths = reproduce.write_report(reproduce.load_results(out), out)
+  assert "| Ours (Simulation) | n/a |" in open(paths["success_table.md"]).read()
+  assert "| toy | imp-hrl |" in open(paths["time_to_success.md"]).read()
+  assert (
+    _load(paths, "learning_curves.json")["toy"]["imp-hrl"]["env_steps"]
+    == (full["curve"]["env_steps"])
+  )
+
+  params = reproduce.load_seed_params(params_dir, ENV, CFG, num_seeds=1)
+  done = reproduce.final_evaluation(
+    ENV, CFG, pending, params, num_control_steps=TOY["num_control_steps"],
+    success_episodes=TOY["success_episodes"], force_episodes=8, comp_runs=2,
+  )  # fmt: skip
+  assert json.dumps(done, sort_keys=True) == json.dumps(full, sort_keys=True)
