@@ -185,6 +185,26 @@ def _logged_rows(out: str) -> list[dict]:
     return []
 
 
+def _supersede_rows(out: str, epoch: int) -> list[dict]:
+  """On resume from ``epoch``: the log's records up to it; later ones move aside.
+
+  Records of epochs after the checkpoint (the interrupted process got further than its last
+  checkpoint) are re-run by the resumed process and would otherwise appear twice in
+  metrics.jsonl. They are appended to metrics.superseded.jsonl, not deleted.
+  """
+  rows = _logged_rows(out)
+  kept = [r for r in rows if r.get("training/epoch", 0) <= epoch]
+  later = [r for r in rows if r.get("training/epoch", 0) > epoch]
+  if later:
+    with open(os.path.join(out, "metrics.superseded.jsonl"), "a") as f:
+      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in later)
+    path = os.path.join(out, "metrics.jsonl")
+    with open(path + ".tmp", "w") as f:
+      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in kept)
+    os.replace(path + ".tmp", path)
+  return kept
+
+
 def _best_success(rows: list[dict]) -> float:
   """The best eval success among logged records (-inf if none)."""
   values = [r["eval/episode_success"] for r in rows if "eval/episode_success" in r]
@@ -246,7 +266,7 @@ def _train(
   total = run_cfg["env_steps"]
   # Wall-clock across resumes: `training/walltime` restarts with each process, so the log also
   # gets `training/walltime_total`, continued from the checkpointed epoch's record.
-  logged = _logged_rows(out) if resume else []
+  logged = _supersede_rows(out, restore) if resume else []
   walltime_offset = _walltime_at(logged, restore)
   logger = RunLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)

@@ -115,3 +115,20 @@ def test_eval_best_without_best_params_is_an_error(tmp_path):
   )
   out = _impjax("eval", str(tmp_path), "--best", timeout=600)
   assert out.returncode == 2 and "best/ is empty" in out.stderr
+
+
+def test_resume_moves_records_after_the_checkpoint_aside(tmp_path):
+  import json
+
+  from impjax import train_cli
+
+  rows = [{"env_steps": 10 * e, "training/epoch": e} for e in range(1, 6)]
+  (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+  # Checkpoint at epoch 3, the interrupted process logged up to 5: epochs 4-5 will be re-run.
+  kept = train_cli._supersede_rows(str(tmp_path), 3)
+  assert kept == rows[:3] == train_cli._logged_rows(str(tmp_path))
+  aside = [json.loads(x) for x in (tmp_path / "metrics.superseded.jsonl").read_text().split("\n")
+           if x]  # fmt: skip
+  assert aside == rows[3:]
+  assert train_cli._supersede_rows(str(tmp_path), 3) == rows[:3]  # nothing more to move
+  assert len((tmp_path / "metrics.superseded.jsonl").read_text().splitlines()) == 2
