@@ -408,8 +408,17 @@ class PandaPrimitiveEnv:
     return jnp.where(exempt, 1.0, a)
 
   # ---- stepping -------------------------------------------------------------------------------
-  def control_step(self, state: State, action: jax.Array) -> State:
-    """One control step. ``action`` is latched only when ``info['needs_action']``."""
+  def control_step(
+    self, state: State, action: jax.Array, *, record_ctrl: bool = False
+  ) -> State | tuple[State, jax.Array]:
+    """One control step. ``action`` is latched only when ``info['needs_action']``.
+
+    ``record_ctrl=True`` (MJX backend) also returns the actuator controls of every substep,
+    ``[n_substeps, nu]``: ``impjax bench`` replays them through plain ``mjx.step`` to time the
+    same trajectory without the controller.
+    """
+    if record_ctrl and self._c_physics is not None:
+      raise ValueError("record_ctrl needs the MJX backend")
     cfg = self.config
     ctrl_cfg = cfg.controller
     info = dict(state.info)
@@ -469,11 +478,11 @@ class PandaPrimitiveEnv:
       d, c = physics.step_with_controller(m, d, controller)
       energy = energy + consumed_energy(c[self._arm_act], d.qvel[self._arm_dof], cfg.sim_dt)
       fmax = jnp.maximum(fmax, self.interaction_force(d))
-      return (d, grip, energy, fmax), None
+      return (d, grip, energy, fmax), (c if record_ctrl else None)
 
     if self._c_physics is None:
       carry0 = (data, info["gripper_ctrl"], jnp.zeros(()), jnp.zeros(()))
-      (new_data, grip, energy, fmax), _ = jax.lax.scan(
+      (new_data, grip, energy, fmax), ctrls = jax.lax.scan(
         substep, carry0, None, length=self.n_substeps
       )
     else:
@@ -531,7 +540,7 @@ class PandaPrimitiveEnv:
     metrics["max_contact_force"] = jnp.maximum(metrics["max_contact_force"], fmax)
     metrics["unstable"] = jnp.maximum(metrics["unstable"], 1.0 - stable)
     obs = self._obs(new_data, info)
-    return State(
+    new_state = State(
       data=new_data,
       obs=obs,
       reward=jnp.where(prim_done & stable, reward, 0.0),
@@ -539,6 +548,7 @@ class PandaPrimitiveEnv:
       metrics=metrics,
       info=info,
     )
+    return (new_state, ctrls) if record_ctrl else new_state
 
   def _c_control_physics(
     self, m: mjx.Model, data: mjx.Data, info: dict, grip_step: jax.Array

@@ -296,6 +296,52 @@ def bench_mjx(env, states, n: int, args) -> dict[str, Any]:
   return row
 
 
+def bench_mjx_replay(env, states, n: int, args) -> dict[str, Any]:
+  """Plain ``mjx.step`` replaying the controls the env's control steps produced.
+
+  The same random actions as `bench_mjx` (same key), recorded per substep, then played back
+  open loop from the same states through ``mjx.step`` with each env's randomised model: the
+  same trajectory, contacts and solver iterations as the env row, without the controller,
+  primitive logic, affordances and reward. ``mjx-raw`` instead holds the arm still at its reset
+  pose, where MJX's solver (a ``while_loop`` that stops at its tolerance) may need fewer
+  iterations than under a moving, contacting arm.
+  """
+  import functools
+
+  import jax
+  from mujoco import mjx
+
+  key = jax.random.PRNGKey(args.seed + 1)
+  a_dim = env.action_size
+  step = functools.partial(env.control_step, record_ctrl=True)
+
+  def record(s, k):
+    def body(s, k):
+      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
+      return jax.vmap(step)(s, a)
+
+    _, ctrls = jax.lax.scan(body, s, jax.random.split(k, args.steps))  # [T, n, sub, nu]
+    return ctrls.swapaxes(1, 2).reshape((-1, n, ctrls.shape[-1]))
+
+  ctrls = _block(jax.jit(record)(states, key))
+
+  def one(info, d, c):
+    return mjx.step(env.randomized_model(info), d.replace(ctrl=c))
+
+  def replay(d, ctrls):
+    body = lambda d, c: (jax.vmap(one)(states.info, d, c), None)  # noqa: E731
+    return jax.lax.scan(body, d, ctrls)[0]
+
+  exe, compile_s = compile_timed(replay, states.data, ctrls)
+  sec, reps = time_call(lambda: exe(states.data, ctrls), args.repeats, args.budget_s)
+  return {
+    "physics_steps_per_s": n * ctrls.shape[0] / sec,
+    "compile_s": compile_s,
+    "repeats": reps,
+    "scope": "mjx.step replaying the env's recorded controls (same trajectory)",
+  }
+
+
 def bench_mjx_raw(env, states, n: int, args) -> dict[str, Any]:
   """Plain ``mjx.step`` (no controller), same model, states and physics step count."""
   import jax
@@ -640,7 +686,8 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   controlled = any("c" in b for b in by_key.values())
   head = [
     "task", "envs", "MJX ctrl/s", "MJX phys/s", "prim/s", "raw mjx/s", "ctrl cost",
-    "C mj_step/s", "C rollout/s", "MJX/mj_step", "MJX/rollout", "compile s",
+    "replay mjx/s", "cost same traj", "C mj_step/s", "C rollout/s", "MJX/mj_step",
+    "MJX/rollout", "compile s",
   ]  # fmt: skip
   if controlled:
     head += ["MJX-ctl phys/s", "C-cb phys/s", "C-cb/MJX-ctl", "C-env ctrl/s", "C-env/MJX"]
@@ -648,6 +695,7 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   for (task, n), b in sorted(by_key.items()):
     get = lambda backend, key="physics_steps_per_s", b=b: b.get(backend, {}).get(key)
     phys, raw_p, rop = get("mjx"), get("mjx-raw"), get("mujoco-c-rollout")
+    rep = get("mjx-replay")
     cs = c_step.get(task, {}).get("physics_steps_per_s")
     comp = get("mjx", "compile_s")
     line = [
@@ -658,6 +706,8 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
       _fmt(get("mjx", "primitive_calls_per_s")),
       _fmt(raw_p),
       _ratio(raw_p, phys, 2) + ("x" if raw_p and phys else ""),
+      _fmt(rep),
+      _ratio(rep, phys, 2) + ("x" if rep and phys else ""),
       _fmt(cs),
       _fmt(rop),
       _ratio(phys, cs),
@@ -675,7 +725,9 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
     if i == 0:
       print("  ".join("-" * w for w in widths), file=file)
   print(
-    "ctrl cost = raw mjx.step steps/s / MJX physics steps/s under the controller; "
+    "ctrl cost = raw mjx.step steps/s (arm held still) / MJX physics steps/s under the "
+    "controller; cost same traj = the same with mjx.step replaying the env's recorded controls "
+    "(same trajectory, contacts and randomised models); "
     "MJX/mj_step, MJX/rollout = MJX physics steps/s (controller on) / MuJoCo C raw physics "
     "(one thread; all threads, same batch)",
     file=file,
@@ -781,6 +833,9 @@ def run(args: argparse.Namespace) -> int:
         rows.append(_row(task, "c-env", n, n_substeps=env.n_substeps, steps=args.steps, **r))
       bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
       rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
+      if env.config.backend == "mjx":
+        bar.set_postfix_str(f"{task} x{n}: mjx.step replaying the env's controls")
+        rows.append(_row(task, "mjx-replay", n, **bench_mjx_replay(env, states, n, args)))
       if not args.no_c:
         bar.set_postfix_str(f"{task} x{n}: mujoco.rollout")
         rows.append(_row(task, "mujoco-c-rollout", n, **bench_c_rollout(env, states, n, args)))
@@ -824,6 +879,9 @@ def run(args: argparse.Namespace) -> int:
         r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
       if raw and r["backend"] != "c":  # MJX with vs without the controller
         r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
+      replay = lookup.get((r["task"], "mjx-replay", r["num_envs"]))
+      if replay and r["backend"] == "mjx":  # the same trajectory with vs without
+        r["overhead_same_trajectory"] = replay["physics_steps_per_s"] / r["physics_steps_per_s"]
   for r in rows:  # the env with backend='c' vs the same env in MJX
     mjx_row = lookup.get((r["task"], "mjx", r["num_envs"]))
     if r["backend"] == "c-env" and mjx_row and mjx_row.get("control_steps_per_s"):

@@ -284,3 +284,36 @@ def test_c_backend_matches_a_plain_c_loop(physics_reach_env):
     np.testing.assert_allclose(energy[-1, i], e_sum, rtol=1e-3)
   assert np.all(np.asarray(fmax) == 0.0)  # the arm stays clear of the table
   assert np.abs(got_qpos - pos0).max() > 1e-3  # and it did move
+
+
+def test_recorded_controls_replay_through_mjx_step(physics_reach_env):
+  """`control_step(record_ctrl=True)` returns every substep's controls; replaying them open
+  loop through plain `mjx.step` gives the same trajectory (what `impjax bench` times as the
+  controller-free baseline), so the controller runs on the state `mjx.step` itself would see."""
+  import envs_mjx
+
+  env = physics_reach_env
+  action = jnp.asarray(_reach_action(env))
+  steps = 6
+
+  @jax.jit
+  def run(rng):
+    s0 = env.reset(rng)
+
+    def body(s, _):
+      s, ctrls = env.control_step(s, action, record_ctrl=True)
+      return s, (ctrls, s.data.qpos)
+
+    _, (ctrls, qpos) = jax.lax.scan(body, s0, None, length=steps)
+    m = env.randomized_model(s0.info)
+    replay = lambda d, c: (mjx.step(m, d.replace(ctrl=c)), None)  # noqa: E731
+    d, _ = jax.lax.scan(replay, s0.data, ctrls.reshape((-1, ctrls.shape[-1])))
+    return ctrls, qpos[-1], d.qpos
+
+  ctrls, qpos_env, qpos_replay = jax.device_get(run(jax.random.PRNGKey(3)))
+  assert ctrls.shape == (steps, env.n_substeps, env.mj_model.nu)
+  # The controller did work: arm torques change from substep to substep.
+  assert np.abs(np.diff(ctrls[..., env._arm_act], axis=1)).max() > 0.1
+  np.testing.assert_allclose(qpos_replay, qpos_env, atol=2e-5)
+  with pytest.raises(ValueError, match="MJX backend"):
+    envs_mjx.make("lift", backend="c").control_step(None, action, record_ctrl=True)
