@@ -313,27 +313,33 @@ def bench_mjx_replay(env, states, n: int, args) -> dict[str, Any]:
 
   key = jax.random.PRNGKey(args.seed + 1)
   a_dim = env.action_size
-  step = functools.partial(env.control_step, record_ctrl=True)
+  record_step = functools.partial(env.control_step, record_ctrl=True)
 
   def record(s, k):
     def body(s, k):
       a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
-      return jax.vmap(step)(s, a)
+      return jax.vmap(record_step)(s, a)
 
     _, ctrls = jax.lax.scan(body, s, jax.random.split(k, args.steps))  # [T, n, sub, nu]
     return ctrls.swapaxes(1, 2).reshape((-1, n, ctrls.shape[-1]))
 
   ctrls = _block(jax.jit(record)(states, key))
+  # Each env's randomised model fields, batched as inside the env's vmapped control step; the
+  # rest of the model is shared (in_axes None), so the replay reads the same memory.
+  fields = tuple(env.randomized_model_fields)
+  per_env = jax.jit(
+    jax.vmap(lambda info: {f: getattr(env.randomized_model(info), f) for f in fields})
+  )(states.info)
+  m = env.mjx_model
+  models = m.replace(**per_env)
+  axes = jax.tree.map(lambda _: None, m).replace(**dict.fromkeys(fields, 0))
+  step = jax.vmap(lambda mm, d, c: mjx.step(mm, d.replace(ctrl=c)), in_axes=(axes, 0, 0))
 
-  def one(info, d, c):
-    return mjx.step(env.randomized_model(info), d.replace(ctrl=c))
+  def replay(models, d, ctrls):
+    return jax.lax.scan(lambda d, c: (step(models, d, c), None), d, ctrls)[0]
 
-  def replay(d, ctrls):
-    body = lambda d, c: (jax.vmap(one)(states.info, d, c), None)  # noqa: E731
-    return jax.lax.scan(body, d, ctrls)[0]
-
-  exe, compile_s = compile_timed(replay, states.data, ctrls)
-  sec, reps = time_call(lambda: exe(states.data, ctrls), args.repeats, args.budget_s)
+  exe, compile_s = compile_timed(replay, models, states.data, ctrls)
+  sec, reps = time_call(lambda: exe(models, states.data, ctrls), args.repeats, args.budget_s)
   return {
     "physics_steps_per_s": n * ctrls.shape[0] / sec,
     "compile_s": compile_s,
