@@ -29,10 +29,11 @@ TRAIN_ARGS = [
   "--sac", "updates_per_epoch=128",
   "--sac", "batch_size=256",
   "--sac", "prefill_env_steps=4096",
-  # Stability: without these the first run peaked at 90.6 % and then collapsed to 6 % as
-  # alpha_s climbed from 1 to 3.9 (docs/results.md, "CPU learning benchmark").
-  "--sac", "max_alpha=1.0",
-  "--sac", "max_grad_norm=10.0",
+  # Stability: uncapped, the first run peaked at 90.6 % and then collapsed to 6 % as alpha_s
+  # climbed from 1 to 3.9 after the task started paying; a cap at 1.0 (with max_grad_norm 10)
+  # starved exploration (alpha_s pinned, entropy 0.63 < 0.80 target, 0 % at 580k steps). 2.0
+  # is above what exploration used (<= 1.2 after the entropy schedule) and below the collapse.
+  "--sac", "max_alpha=2.0",
 ]  # fmt: skip
 
 
