@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from impjax.control.impedance import INVERSES
+
 
 @dataclasses.dataclass(frozen=True)
 class ControllerConfig:
@@ -35,5 +37,5 @@ class ControllerConfig:
   fixed_stiffness: float = 150.0  # MAPLE mode: K fixed here
 
   def __post_init__(self):
-    if self.inverse not in ("unrolled", "lapack"):
-      raise ValueError(f"controller.inverse must be 'unrolled' or 'lapack', got {self.inverse!r}")
+    if self.inverse not in INVERSES:
+      raise ValueError(f"controller.inverse must be one of {INVERSES}, got {self.inverse!r}")
