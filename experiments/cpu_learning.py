@@ -101,6 +101,10 @@ def main(argv: list[str] | None = None) -> int:
   p = argparse.ArgumentParser(prog="python -m experiments.cpu_learning", description=__doc__)
   p.add_argument("--out", default="runs/cpu-learning")
   p.add_argument("--target", type=float, default=0.8, help="eval success fraction to reach")
+  p.add_argument(
+    "--stop-at", type=float, default=None, help="stop at this eval success (default: --target)"
+  )
+  p.add_argument("--seed", type=int, default=0, help="training seed (a fresh run only)")
   p.add_argument("--time-limit", type=float, default=3 * 3600.0, help="seconds of training")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
   p.add_argument("--env-steps", type=int, default=None, help="with --resume: extend to this many")
@@ -109,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
   if not args.report_only:
     from impjax import train_cli
 
-    train_args = ["--resume"] if args.resume else TRAIN_ARGS
+    train_args = ["--resume"] if args.resume else [*TRAIN_ARGS, "--seed", str(args.seed)]
     if args.resume and args.env_steps is not None:
       train_args = [*train_args, "--env-steps", str(args.env_steps)]
     parser = argparse.ArgumentParser()
@@ -118,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
       [
         *train_args,
         "--out", args.out,
-        "--stop-at-success", str(args.target),
+        "--stop-at-success", str(args.target if args.stop_at is None else args.stop_at),
         "--time-limit", str(args.time_limit),
         "--no-progress",
       ]
