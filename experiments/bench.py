@@ -255,6 +255,22 @@ def _gravity_comp_ctrl(env, qpos) -> Any:
   return ctrl
 
 
+def _random_action_scan(step, n: int, a_dim: int, steps: int):
+  """``(states, key) -> lax.scan`` of ``steps`` vmapped ``step(s, a)`` calls on uniform random
+  actions; ``step`` returns the next states or ``(states, per-step output)``."""
+  import jax
+
+  def scan(s, k):
+    def body(s, k):
+      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
+      out = jax.vmap(step)(s, a)
+      return out if isinstance(out, tuple) else (out, None)
+
+    return jax.lax.scan(body, s, jax.random.split(k, steps))
+
+  return scan
+
+
 def bench_mjx(env, states, n: int, args) -> dict[str, Any]:
   """Control steps/s and primitive calls/s of (a batch of ``n``) ``env``."""
   import jax
@@ -264,12 +280,7 @@ def bench_mjx(env, states, n: int, args) -> dict[str, Any]:
   a_dim = env.action_size
 
   def control_scan(s, k):
-    def body(s, k):
-      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
-      return jax.vmap(e.control_step)(s, a), None
-
-    s, _ = jax.lax.scan(body, s, jax.random.split(k, args.steps))
-    return s
+    return _random_action_scan(e.control_step, n, a_dim, args.steps)(s, k)[0]
 
   row: dict[str, Any] = {"compile_detail_s": {}}
   exe, row["compile_detail_s"]["control_scan"] = compile_timed(control_scan, states, key)
@@ -316,11 +327,7 @@ def bench_mjx_replay(env, states, n: int, args) -> dict[str, Any]:
   record_step = functools.partial(env.control_step, record_ctrl=True)
 
   def record(s, k):
-    def body(s, k):
-      a = jax.random.uniform(k, (n, a_dim), minval=-1.0, maxval=1.0)
-      return jax.vmap(record_step)(s, a)
-
-    _, ctrls = jax.lax.scan(body, s, jax.random.split(k, args.steps))  # [T, n, sub, nu]
+    _, ctrls = _random_action_scan(record_step, n, a_dim, args.steps)(s, k)  # [T, n, sub, nu]
     return ctrls.swapaxes(1, 2).reshape((-1, n, ctrls.shape[-1]))
 
   ctrls = _block(jax.jit(record)(states, key))

@@ -241,6 +241,13 @@ def run(args: argparse.Namespace) -> int:
 # ---- training and evaluation ---------------------------------------------------------------
 
 
+def replica(tree: Any, g: int) -> Any:
+  """The ``g``-th seed's slice of a pytree with a leading seed axis."""
+  import jax
+
+  return jax.tree.map(lambda x: x[g], tree)
+
+
 def run_experiment(
   env: Any,
   sac: Any,
@@ -299,9 +306,6 @@ def run_experiment(
     env, networks, num_envs=curve_episodes, num_control_steps=num_control_steps
   )
 
-  def take(tree: Any, g: int) -> Any:
-    return jax.tree.map(lambda x: x[g], tree)
-
   batch = seed_batch or len(seeds)
   curve_steps: list[int] = []
   walltime: list[list[float]] = []
@@ -316,7 +320,7 @@ def run_experiment(
 
     def eval_fn(params, epoch, chunk=chunk):
       key = jax.random.fold_in(jax.random.PRNGKey(eval_seed), epoch)
-      outs = [jax.device_get(curve_eval(take(params.policy, g), key)) for g in range(len(chunk))]
+      outs = [jax.device_get(curve_eval(replica(params.policy, g), key)) for g in range(len(chunk))]
       return {
         "eval/episode_return": np.array([float(np.mean(o["episode_return"])) for o in outs]),
         "eval/episode_success": np.array([float(np.mean(o["success"] > 0.5)) for o in outs]),
@@ -475,9 +479,6 @@ def final_evaluation(
       evaluators[n] = fn
     return fn
 
-  def take(tree: Any, g: int) -> Any:
-    return jax.tree.map(lambda x: x[g], tree)
-
   names = result["primitive_names"]
   seeds = result["seeds"]
   success_eval, force_eval = make(success_episodes), make(force_episodes)
@@ -486,7 +487,7 @@ def final_evaluation(
   success_per_seed, forces, force_success, sequences, stiffness = [], [], [], [], []
   samples: list[list[str]] = []
   for g in range(len(seeds)):
-    policy = take(params.policy, g)
+    policy = replica(params.policy, g)
     s = jax.device_get(success_eval(policy, key_success))
     success_per_seed.append(float(np.mean(np.asarray(s["success"]) > 0.5)))
     f = jax.device_get(force_eval(policy, key_force))
@@ -499,7 +500,7 @@ def final_evaluation(
     if g == 0:
       order = [i for i in range(len(seqs)) if ok[i]] + [i for i in range(len(seqs)) if not ok[i]]
       samples = [[names[p] for p in seqs[i]] for i in order[:5]]
-  t = jax.device_get(trace_eval(take(params.policy, 0), key_trace))
+  t = jax.device_get(trace_eval(replica(params.policy, 0), key_trace))
   length = int(t["episode_length"][0])
   prim = [int(p) for p in np.asarray(t["primitive_trace"][0])[:length]]
   profile = {
