@@ -765,6 +765,41 @@ def _batch_sizes(args) -> list[int]:
   return [n for n in ALL_BATCH_SIZES if n <= cap]
 
 
+def annotate_ratios(rows: list[dict[str, Any]]) -> None:
+  """Adds the cross-row ratios (vs MuJoCo C, vs raw and replayed ``mjx.step``) in place."""
+  c_step = {r["task"]: r["physics_steps_per_s"] for r in rows if r["backend"] == "mujoco-c"}
+  lookup = {(r["task"], r["backend"], r["num_envs"]): r for r in rows}
+  for r in rows:
+    if r["backend"] in ("mjx", "mjx-controlled", "c") and r.get("physics_steps_per_s"):
+      ro = lookup.get((r["task"], "mujoco-c-rollout", r["num_envs"]))
+      raw = lookup.get((r["task"], "mjx-raw", r["num_envs"]))
+      if r["task"] in c_step:
+        r["ratio_vs_c_mj_step"] = r["physics_steps_per_s"] / c_step[r["task"]]
+      if ro:
+        r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
+      if raw and r["backend"] != "c":  # MJX with vs without the controller
+        r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
+      replay = lookup.get((r["task"], "mjx-replay", r["num_envs"]))
+      if replay and r["backend"] == "mjx":  # the same trajectory with vs without
+        r["overhead_same_trajectory"] = replay["physics_steps_per_s"] / r["physics_steps_per_s"]
+  for r in rows:  # the env with backend='c' vs the same env in MJX
+    mjx_row = lookup.get((r["task"], "mjx", r["num_envs"]))
+    if r["backend"] == "c-env" and mjx_row and mjx_row.get("control_steps_per_s"):
+      r["ratio_vs_mjx_env"] = r["control_steps_per_s"] / mjx_row["control_steps_per_s"]
+
+
+def save_json(path, device: str, overrides: dict, rows: list[dict[str, Any]], complete: bool):
+  """Writes the rows so far: a bench cut off by a time limit keeps what it measured."""
+  if path is None:
+    return
+  annotate_ratios(rows)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  out = {"device": device, "env_overrides": overrides, "complete": complete, "rows": rows}
+  tmp = path.with_suffix(path.suffix + ".tmp")
+  tmp.write_text(json.dumps(out, indent=2) + "\n")
+  tmp.replace(path)
+
+
 def run(args: argparse.Namespace) -> int:
   import jax
   from tqdm import tqdm
@@ -858,6 +893,7 @@ def run(args: argparse.Namespace) -> int:
       oom_from[task] = n
       tqdm.write(f"{task} x{n}: out of memory ({str(e).splitlines()[0][:120]}); skipping larger")
       rows.append(_row(task, "mjx", n, error="out of memory"))
+    save_json(args.json, device, overrides, rows, complete=False)
   bar.close()
 
   if args.train_envs is not None:
@@ -878,28 +914,9 @@ def run(args: argparse.Namespace) -> int:
         if not _is_oom(e):
           raise
         rows.append(_row(task, "train", n, error="out of memory"))
+      save_json(args.json, device, overrides, rows, complete=False)
 
-  # Ratios inside the MJX rows, for JSON readers.
-  c_step = {r["task"]: r["physics_steps_per_s"] for r in rows if r["backend"] == "mujoco-c"}
-  lookup = {(r["task"], r["backend"], r["num_envs"]): r for r in rows}
-  for r in rows:
-    if r["backend"] in ("mjx", "mjx-controlled", "c") and r.get("physics_steps_per_s"):
-      ro = lookup.get((r["task"], "mujoco-c-rollout", r["num_envs"]))
-      raw = lookup.get((r["task"], "mjx-raw", r["num_envs"]))
-      if r["task"] in c_step:
-        r["ratio_vs_c_mj_step"] = r["physics_steps_per_s"] / c_step[r["task"]]
-      if ro:
-        r["ratio_vs_c_rollout"] = r["physics_steps_per_s"] / ro["physics_steps_per_s"]
-      if raw and r["backend"] != "c":  # MJX with vs without the controller
-        r["controller_overhead"] = raw["physics_steps_per_s"] / r["physics_steps_per_s"]
-      replay = lookup.get((r["task"], "mjx-replay", r["num_envs"]))
-      if replay and r["backend"] == "mjx":  # the same trajectory with vs without
-        r["overhead_same_trajectory"] = replay["physics_steps_per_s"] / r["physics_steps_per_s"]
-  for r in rows:  # the env with backend='c' vs the same env in MJX
-    mjx_row = lookup.get((r["task"], "mjx", r["num_envs"]))
-    if r["backend"] == "c-env" and mjx_row and mjx_row.get("control_steps_per_s"):
-      r["ratio_vs_mjx_env"] = r["control_steps_per_s"] / mjx_row["control_steps_per_s"]
-
+  annotate_ratios(rows)
   print()
   print_table(rows)
   print_learner_table(rows)
@@ -908,9 +925,7 @@ def run(args: argparse.Namespace) -> int:
     plot_throughput(rows, plot, device)
     print(f"wrote {plot}")
   if args.json is not None:
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    out = {"device": device, "env_overrides": overrides, "rows": rows}
-    args.json.write_text(json.dumps(out, indent=2) + "\n")
+    save_json(args.json, device, overrides, rows, complete=True)
     print(f"wrote {args.json}")
   return 0
 
