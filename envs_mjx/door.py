@@ -107,11 +107,11 @@ class DoorEnv(PandaPrimitiveEnv):
     hinge, handle = data.qpos[self._hinge_q], data.qpos[self._handle_q]
     return (handle < LATCH_RELEASE) & (hinge < LATCH_CATCH)
 
-  def control_step(self, state, action):
+  def control_step(self, state, action, *, record_ctrl: bool = False):
     # Switch the latch from this control step's starting state (see the module docstring).
     data = state.data
     data = data.replace(eq_active=data.eq_active.at[self._latch_eq].set(self.latched(data)))
-    return super().control_step(state.replace(data=data), action)
+    return super().control_step(state.replace(data=data), action, record_ctrl=record_ctrl)
 
   # ---- task -----------------------------------------------------------------------------------
   def handle_pos(self, data: mjx.Data) -> jax.Array:

@@ -97,6 +97,24 @@ def test_registered():
     assert envs_mjx.default_config(task).skills
 
 
+@pytest.mark.parametrize("task", ("lift", *TASKS))
+def test_control_step_overrides_keep_the_base_signature(task):
+  """A task that wraps `control_step` keeps its keyword arguments (`impjax bench`'s replay row
+  calls it with `record_ctrl=True`); Door's wrapper once dropped it."""
+  import importlib
+  import inspect
+
+  from envs_mjx.base import PandaPrimitiveEnv
+
+  module = importlib.import_module(envs_mjx._module(task))
+  cls = next(
+    c for c in vars(module).values()
+    if isinstance(c, type) and issubclass(c, PandaPrimitiveEnv) and c is not PandaPrimitiveEnv
+  )  # fmt: skip
+  base = inspect.signature(PandaPrimitiveEnv.control_step).parameters
+  assert inspect.signature(cls.control_step).parameters.keys() == base.keys()
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_random_calls_stay_finite_and_in_scene(task):
   h = harness(task)
