@@ -1,14 +1,16 @@
 """CPU learning benchmark: IMP-HRL on Lift until deterministic eval success reaches 80 %.
 
-``python -m experiments.cpu_learning [--out runs/cpu-learning] [--time-limit 10800]``
+``python -m experiments.cpu_learning [--out runs/cpu-learning] [--seed 0] [--time-limit 10800]``
 
 Runs ``impjax train`` with the settings below (a small batch of envs and about one SGD update
 per four env steps, which suits two CPU cores), evaluating the deterministic policy on 32
-freshly randomised episodes every 20 epochs, and stops at the first eval with success >= the
-target, or at the time limit. Then prints the learning curve as a table (env steps,
-wall-clock, eval success, eval return) and writes ``curve.json`` and ``curve.png`` into the
-run folder. ``--resume`` continues an interrupted run (the run folder keeps checkpoints).
-Not a test: it takes on the order of an hour on a 2-core machine.
+freshly randomised episodes every 20 epochs, and stops at the first eval with success >=
+``--stop-at`` (default: the target), or at the time limit. Then prints the learning curve as
+a table (env steps, wall-clock, eval success, eval return), says whether and when the target
+was reached, and writes ``curve.json`` and ``curve.png`` into the run folder. ``--resume``
+continues an interrupted run (the run folder keeps checkpoints). Not a test: it takes one to
+two hours on a 2-core machine, and whether a seed learns at all within that varies
+(docs/results.md).
 """
 
 from __future__ import annotations
