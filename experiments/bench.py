@@ -29,6 +29,7 @@ XLA:CPU flag of :mod:`impjax._xla_flags` in effect, ~1 s without (see docs/bench
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pathlib
@@ -101,6 +102,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     help="env config override (repeatable), as impjax train's, e.g. --env inverse=lapack",
   )
   parser.add_argument("--seed", type=int, default=0)
+  parser.add_argument(
+    "--overhead-envs",
+    default=None,
+    help="comma-separated batch sizes for the mjx-raw and mjx-replay rows (default: every "
+    "batch size; 'none' for none). Each costs two more compiles per batch size",
+  )
+  parser.add_argument(
+    "--jobs",
+    type=int,
+    default=1,
+    help="worker processes (GPU: compile in parallel, time one at a time; see "
+    "experiments.bench_jobs). Default 1: everything in this process",
+  )
+  # Set by the --jobs parent for its workers.
+  parser.add_argument("--timing-lock", default=None, help=argparse.SUPPRESS)
+  parser.add_argument("--save-reset", type=pathlib.Path, default=None, help=argparse.SUPPRESS)
+  parser.add_argument("--no-sac", action="store_true", help=argparse.SUPPRESS)
 
 
 # ---- device and timing helpers --------------------------------------------------------------
@@ -131,6 +149,27 @@ def _block(x: Any) -> Any:
   return jax.block_until_ready(x)
 
 
+# With ``--jobs``, worker processes share one device: they compile in parallel but take this
+# file lock (``--timing-lock``) for every timed section, so no two time at once.
+TIMING_LOCK: str | None = None
+
+
+@contextlib.contextmanager
+def timing_lock() -> Any:
+  """Holds the ``TIMING_LOCK`` file lock (no-op without one) for the enclosed timing."""
+  if TIMING_LOCK is None:
+    yield
+    return
+  import fcntl
+
+  with open(TIMING_LOCK, "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    try:
+      yield
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def time_call(
   fn: Callable[[], Any], repeats: int, budget_s: float, min_sample_s: float = 0.2
 ) -> tuple[float, int]:
@@ -138,8 +177,15 @@ def time_call(
 
   A sample loops ``fn`` enough times to last ``min_sample_s`` (timer and dispatch noise);
   fewer samples (at least one) when ``repeats`` of them would exceed ``budget_s``.
-  Returns (seconds per call, number of samples).
+  Returns (seconds per call, number of samples). Holds `timing_lock` throughout.
   """
+  with timing_lock():
+    return _time_call(fn, repeats, budget_s, min_sample_s)
+
+
+def _time_call(
+  fn: Callable[[], Any], repeats: int, budget_s: float, min_sample_s: float
+) -> tuple[float, int]:
   t = time.perf_counter()
   _block(fn())
   warm = max(time.perf_counter() - t, 1e-9)
@@ -579,16 +625,18 @@ def bench_training(env, n: int, args, epochs: int = 4) -> dict[str, Any]:
   cfg = sac_config.get_config("fast")
   cfg = cfg.replace(prefill_env_steps=n * 2, replay_capacity=max(cfg.replay_capacity, 4 * n))
   times: list[float] = []
-  t = time.perf_counter()
-  sac_train.train(
-    env,
-    cfg,
-    num_envs=n,
-    seed=args.seed,
-    num_epochs=epochs,
-    progress_fn=lambda steps, m: times.append(float(m["training/epoch_time"])),
-  )
-  total_s = time.perf_counter() - t
+  # Compilation happens inside train's first epoch, so the lock covers all of it.
+  with timing_lock():
+    t = time.perf_counter()
+    sac_train.train(
+      env,
+      cfg,
+      num_envs=n,
+      seed=args.seed,
+      num_epochs=epochs,
+      progress_fn=lambda steps, m: times.append(float(m["training/epoch_time"])),
+    )
+    total_s = time.perf_counter() - t
   steps = cfg.rollout_steps(n) * n
   epoch_s = statistics.median(times[1:])
   return {
@@ -800,22 +848,9 @@ def save_json(path, device: str, overrides: dict, rows: list[dict[str, Any]], co
   tmp.replace(path)
 
 
-def run(args: argparse.Namespace) -> int:
+def guard_row() -> dict[str, Any]:
+  """Runs the emitter guard, prints it (and a loud warning when MJX on CPU is slow); its row."""
   import jax
-  from tqdm import tqdm
-
-  import envs_mjx
-  from impjax.train_cli import _parse_kv
-
-  overrides = _parse_kv(args.env, "env")
-  tasks = envs_mjx.names() if args.all else [args.task]
-  sizes = _batch_sizes(args)
-  device = device_description()
-  print(f"device: {device}")
-  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-  if overrides:
-    print(f"env overrides: {overrides}")
-  rows: list[dict[str, Any]] = []
 
   guard = emitter_guard()
   slow = guard["kinematics_ms"] > GUARD_SLOW_MS
@@ -836,7 +871,47 @@ def run(args: argparse.Namespace) -> int:
     )
     print(msg, file=sys.stderr)
     warnings.warn("XLA:CPU emitter guard failed: MJX on CPU is very slow", stacklevel=1)
-  rows.append(_row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard))
+  return _row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard)
+
+
+def _size_list(text: str | None, default: list[int]) -> list[int]:
+  if text is None:
+    return default
+  if text.strip().lower() == "none":
+    return []
+  return [int(x) for x in text.split(",") if x.strip()]
+
+
+def train_batch_sizes(args: argparse.Namespace, sizes: list[int]) -> list[int]:
+  """``--train-envs``, else with ``--all`` the smallest and largest batch size, else none."""
+  return _size_list(args.train_envs, sorted({sizes[0], sizes[-1]}) if args.all else [])
+
+
+def run(args: argparse.Namespace) -> int:
+  global TIMING_LOCK
+  TIMING_LOCK = args.timing_lock
+  if args.jobs > 1:  # before anything starts JAX: the workers own the device
+    from experiments import bench_jobs
+
+    return bench_jobs.run(args)
+
+  import jax
+  import numpy as np
+  from tqdm import tqdm
+
+  import envs_mjx
+  from impjax.train_cli import _parse_kv
+
+  overrides = _parse_kv(args.env, "env")
+  tasks = envs_mjx.names() if args.all else [args.task]
+  sizes = _batch_sizes(args)
+  overhead_sizes = set(_size_list(args.overhead_envs, sizes))
+  device = device_description()
+  print(f"device: {device}")
+  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+  if overrides:
+    print(f"env overrides: {overrides}")
+  rows: list[dict[str, Any]] = [guard_row()]
 
   controlled = args.backend == "c"
   configs = [(t, n) for t in tasks for n in sizes]
@@ -855,6 +930,8 @@ def run(args: argparse.Namespace) -> int:
       base = _block(reset(jax.random.split(jax.random.PRNGKey(args.seed), NUM_DISTINCT_RESETS)))
       reset_s = time.perf_counter() - t
       envs[task] = (env, base, reset_s)
+      if args.save_reset is not None:  # the --jobs parent times MuJoCo C from these states
+        np.savez(args.save_reset, qpos=np.asarray(base.data.qpos), qvel=np.asarray(base.data.qvel))
       if not args.no_c:
         r = bench_c_step(env, _tile(base, 1), args)
         rows.append(_row(task, "mujoco-c", 1, **r))
@@ -879,9 +956,10 @@ def run(args: argparse.Namespace) -> int:
         r = bench_mjx(env_c, _tile(base_c, n), n, argparse.Namespace(**{**vars(args),
                       "no_primitive": True}))  # fmt: skip
         rows.append(_row(task, "c-env", n, n_substeps=env.n_substeps, steps=args.steps, **r))
-      bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
-      rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
-      if env.config.backend == "mjx":
+      if n in overhead_sizes:
+        bar.set_postfix_str(f"{task} x{n}: raw mjx.step")
+        rows.append(_row(task, "mjx-raw", n, **bench_mjx_raw(env, states, n, args)))
+      if n in overhead_sizes and env.config.backend == "mjx":
         bar.set_postfix_str(f"{task} x{n}: mjx.step replaying the env's controls")
         rows.append(_row(task, "mjx-replay", n, **bench_mjx_replay(env, states, n, args)))
       if not args.no_c:
@@ -896,14 +974,12 @@ def run(args: argparse.Namespace) -> int:
     save_json(args.json, device, overrides, rows, complete=False)
   bar.close()
 
-  if args.train_envs is not None:
-    train_sizes = [int(x) for x in str(args.train_envs).split(",") if x.strip()]
-  else:
-    train_sizes = sorted({sizes[0], sizes[-1]}) if args.all else []
+  train_sizes = train_batch_sizes(args, sizes)
   for task in tasks if train_sizes else []:
     env = envs[task][0] if task in envs else envs_mjx.make(task, **overrides)
-    tqdm.write(f"{task}: SAC updates")
-    rows.append(_row(task, "sac", 0, **bench_sac_updates(env, args)))
+    if not args.no_sac:
+      tqdm.write(f"{task}: SAC updates")
+      rows.append(_row(task, "sac", 0, **bench_sac_updates(env, args)))
     for n in train_sizes:
       if task in oom_from and n >= oom_from[task]:
         continue
@@ -916,6 +992,11 @@ def run(args: argparse.Namespace) -> int:
         rows.append(_row(task, "train", n, error="out of memory"))
       save_json(args.json, device, overrides, rows, complete=False)
 
+  return finish(args, device, overrides, rows)
+
+
+def finish(args: argparse.Namespace, device: str, overrides: dict, rows: list[dict]) -> int:
+  """Ratios, the tables, the figure and the complete JSON."""
   annotate_ratios(rows)
   print()
   print_table(rows)

@@ -43,3 +43,86 @@ def test_partial_json_then_complete(tmp_path):
   assert final["rows"][1]["overhead_same_trajectory"] == 1.1
   assert not list(tmp_path.glob("out/*.tmp"))
   bench.save_json(None, "cpu", {}, rows, complete=True)  # no --json: nothing to do
+
+
+# ---- bench --jobs: the plan, the workers' command lines and the merge (no timing) ----------
+def _parser():
+  import argparse
+
+  p = argparse.ArgumentParser()
+  bench.add_arguments(p)
+  return p
+
+
+def test_jobs_plan_splits_sizes_round_robin():
+  from experiments import bench_jobs
+
+  sizes = [1, 4, 16, 64, 256, 1024, 4096, 16384]
+  specs = bench_jobs.plan(["lift", "door"], sizes, [1, 16384], jobs=4)
+  assert [(s.task, s.sizes, s.train_sizes, s.sac) for s in specs] == [
+    ("lift", (1, 16, 256, 4096), (1,), True),
+    ("lift", (4, 64, 1024, 16384), (16384,), False),
+    ("door", (1, 16, 256, 4096), (1,), True),
+    ("door", (4, 64, 1024, 16384), (16384,), False),
+  ]
+  # Every (task, size) is measured exactly once, however many jobs.
+  for jobs in (1, 2, 3, 8, 40):
+    specs = bench_jobs.plan(["lift", "door"], sizes, [], jobs)
+    got = sorted((s.task, n) for s in specs for n in s.sizes)
+    assert got == sorted((t, n) for t in ("lift", "door") for n in sizes)
+    assert not any(s.sac for s in specs)  # no training sizes: no SAC row either
+  assert len(bench_jobs.plan(["lift"], [1, 4], [], jobs=8)) == 2  # no empty workers
+
+
+def test_worker_argv_parses_back_to_the_workers_share(tmp_path):
+  from experiments import bench_jobs
+
+  args = _parser().parse_args(
+    ["--all", "--jobs", "4", "--steps", "7", "--overhead-envs", "16384", "--no-primitive",
+     "--env", "solver_iterations=2", "--seed", "3"]
+  )  # fmt: skip
+  spec = bench_jobs.WorkerSpec("door", (4, 1024), (), sac=False)
+  part = tmp_path / f"{spec.name}.json"
+  argv = bench_jobs.worker_argv(args, spec, part, str(tmp_path / "lock"))
+  assert argv[1:3] == ["-m", "experiments.bench"]
+  w = _parser().parse_args(argv[3:])
+  assert (w.task, w.all, w.jobs, w.steps, w.seed) == ("door", False, 1, 7, 3)
+  assert bench._size_list(w.num_envs, []) == [4, 1024]
+  assert bench.train_batch_sizes(w, [4, 1024]) == []  # "none", not the --all default
+  assert bench._size_list(w.overhead_envs, [4, 1024]) == [16384]
+  assert w.no_primitive and w.no_c and w.no_sac and w.env == ["solver_iterations=2"]
+  assert w.timing_lock == str(tmp_path / "lock") and w.json == part
+  assert w.save_reset == part.with_suffix(".npz")
+
+
+def test_merge_rows_drops_worker_guards_and_orders(tmp_path):
+  from experiments import bench_jobs
+
+  guard = bench._row("hinge-chain-8", "mjx-kinematics", 1)
+  a = [guard, bench._row("door", "mjx", 64), bench._row("door", "train", 64)]
+  b = [guard, bench._row("door", "mjx", 4), bench._row("lift", "mjx", 1)]
+  for name, rows in (("a", a), ("b", b)):
+    bench.save_json(tmp_path / f"{name}.json", "cpu", {}, rows, complete=True)
+  missing = tmp_path / "never-written.json"  # a worker that died before its first row
+  rows = bench_jobs.merge_rows(
+    [tmp_path / "a.json", missing, tmp_path / "b.json"], ["lift", "door"]
+  )
+  assert [(r["task"], r["backend"], r["num_envs"]) for r in rows] == [
+    ("lift", "mjx", 1), ("door", "mjx", 4), ("door", "mjx", 64), ("door", "train", 64),
+  ]  # fmt: skip
+
+
+def test_timing_lock_excludes_a_second_holder(tmp_path, monkeypatch):
+  import fcntl
+
+  monkeypatch.setattr(bench, "TIMING_LOCK", str(tmp_path / "lock"))
+  with bench.timing_lock():
+    with open(tmp_path / "lock", "a") as other:  # as another worker would
+      try:
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held = False
+      except BlockingIOError:
+        held = True
+  assert held
+  with open(tmp_path / "lock", "a") as other:  # released on exit
+    fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
