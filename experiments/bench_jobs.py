@@ -18,6 +18,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import tempfile
@@ -199,6 +200,11 @@ def run(args: argparse.Namespace) -> int:
   argvs = {s.name: worker_argv(args, s, parts[s.name], lock) for s in specs}
   print(f"{len(specs)} workers, {args.jobs} at a time; logs in {workdir}/")
   interrupted = False
+
+  def stop(signum, frame):  # a `timeout` or kill: still merge and save what the workers kept
+    raise KeyboardInterrupt
+
+  signal.signal(signal.SIGTERM, stop)
   try:
     failed = run_workers(argvs, workdir, args.jobs)
   except KeyboardInterrupt:
