@@ -836,13 +836,31 @@ def annotate_ratios(rows: list[dict[str, Any]]) -> None:
       r["ratio_vs_mjx_env"] = r["control_steps_per_s"] / mjx_row["control_steps_per_s"]
 
 
+def package_versions() -> dict[str, str | None]:
+  from importlib import metadata
+
+  out: dict[str, str | None] = {}
+  for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax"):
+    try:
+      out[name] = metadata.version(name)
+    except metadata.PackageNotFoundError:
+      out[name] = None
+  return out
+
+
 def save_json(path, device: str, overrides: dict, rows: list[dict[str, Any]], complete: bool):
   """Writes the rows so far: a bench cut off by a time limit keeps what it measured."""
   if path is None:
     return
   annotate_ratios(rows)
   path.parent.mkdir(parents=True, exist_ok=True)
-  out = {"device": device, "env_overrides": overrides, "complete": complete, "rows": rows}
+  out = {
+    "device": device,
+    "versions": package_versions(),
+    "env_overrides": overrides,
+    "complete": complete,
+    "rows": rows,
+  }
   tmp = path.with_suffix(path.suffix + ".tmp")
   tmp.write_text(json.dumps(out, indent=2) + "\n")
   tmp.replace(path)
