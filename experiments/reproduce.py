@@ -481,9 +481,11 @@ def final_evaluation(
 
   names = result["primitive_names"]
   seeds = result["seeds"]
-  success_eval, force_eval = make(success_episodes), make(force_episodes)
-  trace_eval = make(1, trace=True)
-  key_success, key_force, key_trace = jax.random.split(jax.random.PRNGKey(eval_seed + 1), 3)
+  # The force episodes also record the traces (one compile fewer than a separate 1-episode
+  # trace evaluator); the stiffness profile is the first seed's first force episode.
+  success_eval, force_eval = make(success_episodes), make(force_episodes, trace=True)
+  # Three keys as before the merge (the third was the trace's): earlier results stay comparable.
+  key_success, key_force = jax.random.split(jax.random.PRNGKey(eval_seed + 1), 3)[:2]
   success_per_seed, forces, force_success, sequences, stiffness = [], [], [], [], []
   samples: list[list[str]] = []
   for g in range(len(seeds)):
@@ -500,7 +502,7 @@ def final_evaluation(
     if g == 0:
       order = [i for i in range(len(seqs)) if ok[i]] + [i for i in range(len(seqs)) if not ok[i]]
       samples = [[names[p] for p in seqs[i]] for i in order[:5]]
-  t = jax.device_get(trace_eval(replica(params.policy, 0), key_trace))
+      t = f
   length = int(t["episode_length"][0])
   prim = [int(p) for p in np.asarray(t["primitive_trace"][0])[:length]]
   profile = {
