@@ -115,6 +115,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     help="worker processes (GPU: compile in parallel, time one at a time; see "
     "experiments.bench_jobs). Default 1: everything in this process",
   )
+  parser.add_argument(
+    "--no-pause",
+    action="store_true",
+    help="with --jobs: let the other workers run while one times (faster; timings then "
+    "compete with their compiles)",
+  )
   # Set by the --jobs parent for its workers.
   parser.add_argument("--timing-lock", default=None, help=argparse.SUPPRESS)
   parser.add_argument("--save-reset", type=pathlib.Path, default=None, help=argparse.SUPPRESS)
@@ -154,19 +160,45 @@ def _block(x: Any) -> Any:
 TIMING_LOCK: str | None = None
 
 
+def peer_pids(lock: str) -> list[int]:
+  """The other workers' pids, from ``LOCK.pids`` (written by the ``--jobs`` parent)."""
+  try:
+    text = pathlib.Path(lock + ".pids").read_text()
+  except OSError:
+    return []
+  return [int(x) for x in text.split() if x.strip().isdigit() and int(x) != os.getpid()]
+
+
+def signal_pids(pids: Sequence[int], sig: int) -> None:
+  for pid in pids:
+    try:
+      os.kill(pid, sig)
+    except ProcessLookupError:  # exited meanwhile
+      pass
+
+
 @contextlib.contextmanager
 def timing_lock() -> Any:
-  """Holds the ``TIMING_LOCK`` file lock (no-op without one) for the enclosed timing."""
+  """Holds the ``TIMING_LOCK`` file lock (no-op without one) for the enclosed timing.
+
+  The other workers listed in ``TIMING_LOCK.pids`` are stopped (SIGSTOP) meanwhile: a
+  compiling neighbour would take host cores from the timed process and put untimed work on
+  the device, which halved some figures of the first ``--jobs`` run.
+  """
   if TIMING_LOCK is None:
     yield
     return
   import fcntl
+  import signal
 
   with open(TIMING_LOCK, "a") as f:
     fcntl.flock(f, fcntl.LOCK_EX)
+    peers = peer_pids(TIMING_LOCK)
+    signal_pids(peers, signal.SIGSTOP)
     try:
       yield
     finally:
+      signal_pids(peers, signal.SIGCONT)
       fcntl.flock(f, fcntl.LOCK_UN)
 
 

@@ -5,7 +5,9 @@ and batch size (control scan, primitive call, raw and replayed ``mjx.step``), 4 
 batch sizes, about an hour in one process, which compiles one function at a time. Here each
 worker (one task and a share of its batch sizes) compiles on its own CPU core, and every
 timed section takes one file lock (`bench.timing_lock`), so the device runs one measurement at
-a time as in a single process; compilation of the others goes on on the host meanwhile.
+a time as in a single process. The lock holder also stops the other workers (SIGSTOP, then
+SIGCONT; ``--no-pause`` lets them run): the first run without that lost up to half of some
+figures to the neighbours' compiles and device work (docs/benchmarks.md).
 End-to-end training rows hold the lock for the whole run (they compile inside their first
 epoch). MuJoCo C's rollout uses every CPU thread, so this parent times it after all workers
 have exited, from the reset states the workers saved (the same 8 resets, tiled).
@@ -81,14 +83,46 @@ def _tail(path: pathlib.Path, lines: int = 15) -> str:
     return ""
 
 
-def run_workers(argvs: dict[str, list[str]], workdir: pathlib.Path, jobs: int) -> list[str]:
+def _write_pids(path: pathlib.Path | None, procs: list[subprocess.Popen]) -> None:
+  if path is not None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(f"{p.pid}\n" for p in procs))
+    tmp.replace(path)
+
+
+def _resume_if_unlocked(lock: str, procs: list[subprocess.Popen]) -> None:
+  """SIGCONT every worker unless one holds the lock: a worker that died while timing must not
+  leave the others stopped (with the lock free, nobody is stopped on purpose)."""
+  import fcntl
+
+  from experiments import bench
+
+  with open(lock, "a") as f:
+    try:
+      fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+      return
+    try:
+      bench.signal_pids([p.pid for p in procs], signal.SIGCONT)
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def run_workers(
+  argvs: dict[str, list[str]], workdir: pathlib.Path, jobs: int, lock: str, pause: bool = True
+) -> list[str]:
   """Runs the commands, ``jobs`` at a time, logs in ``workdir/NAME.log``; names that failed.
 
-  Ctrl-C stops every worker; what they measured so far is in their JSON files.
+  With ``pause`` the running workers' pids go to ``LOCK.pids``, and the worker that holds the
+  timing lock stops the others (`bench.timing_lock`). Ctrl-C stops every worker; what they
+  measured so far is in their JSON files.
   """
   from tqdm import tqdm
 
+  from experiments import bench
+
   env = dict(os.environ)
+  pids_file = pathlib.Path(lock + ".pids") if pause else None
   pending = list(argvs)
   running: dict[str, tuple[subprocess.Popen, Any]] = {}
   failed: list[str] = []
@@ -99,12 +133,16 @@ def run_workers(argvs: dict[str, list[str]], workdir: pathlib.Path, jobs: int) -
         name = pending.pop(0)
         log = open(workdir / f"{name}.log", "w")  # noqa: SIM115 (closed when it exits)
         running[name] = (subprocess.Popen(argvs[name], stdout=log, stderr=log, env=env), log)
+        _write_pids(pids_file, [p for p, _ in running.values()])
         bar.set_postfix_str(" ".join(running))
       for name, (proc, log) in list(running.items()):
         if proc.poll() is None:
           continue
         log.close()
         del running[name]
+        _write_pids(pids_file, [p for p, _ in running.values()])
+        if pause:
+          _resume_if_unlocked(lock, [p for p, _ in running.values()])
         bar.set_postfix_str(" ".join(running), refresh=False)
         bar.update(1)
         if proc.returncode != 0:
@@ -113,6 +151,8 @@ def run_workers(argvs: dict[str, list[str]], workdir: pathlib.Path, jobs: int) -
           tqdm.write(_tail(workdir / f"{name}.log"))
       time.sleep(0.5)
   finally:
+    procs = [p for p, _ in running.values()]
+    bench.signal_pids([p.pid for p in procs], signal.SIGCONT)  # a stopped one ignores SIGTERM
     for proc, log in running.values():  # interrupted: stop the rest
       proc.terminate()
       proc.wait()
@@ -193,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
   else:
     workdir = pathlib.Path(tempfile.mkdtemp(prefix="impjax-bench-"))
   workdir.mkdir(parents=True, exist_ok=True)
-  for stale in [*workdir.glob("*.json"), *workdir.glob("*.npz")]:
+  for stale in [*workdir.glob("*.json"), *workdir.glob("*.npz"), *workdir.glob("*.pids")]:
     stale.unlink()  # a rerun into the same folder must not merge an old run's rows
   lock = str(workdir / "timing.lock")
   parts = {s.name: workdir / f"{s.name}.json" for s in specs}
@@ -206,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
 
   signal.signal(signal.SIGTERM, stop)
   try:
-    failed = run_workers(argvs, workdir, args.jobs)
+    failed = run_workers(argvs, workdir, args.jobs, lock, pause=not args.no_pause)
   except KeyboardInterrupt:
     interrupted, failed = True, list(argvs)
   rows += merge_rows(list(parts.values()), tasks)

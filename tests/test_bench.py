@@ -1,6 +1,7 @@
 """The bench's bookkeeping: cross-row ratios and the JSON it keeps when cut off (no timing)."""
 
 import json
+import pathlib
 
 from experiments import bench
 
@@ -126,3 +127,29 @@ def test_timing_lock_excludes_a_second_holder(tmp_path, monkeypatch):
   assert held
   with open(tmp_path / "lock", "a") as other:  # released on exit
     fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def _state(pid: int) -> str:
+  with open(f"/proc/{pid}/stat") as f:
+    return f.read().rsplit(")", 1)[1].split()[0]  # R, S, T (stopped), ...
+
+
+def test_timing_lock_stops_the_other_workers_meanwhile(tmp_path, monkeypatch):
+  import subprocess
+  import sys
+  import time
+
+  lock = str(tmp_path / "lock")
+  peer = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+  try:
+    pathlib.Path(lock + ".pids").write_text(f"{peer.pid}\n999999999\n")  # one pid long gone
+    monkeypatch.setattr(bench, "TIMING_LOCK", lock)
+    assert bench.peer_pids(lock) == [peer.pid, 999999999]
+    with bench.timing_lock():
+      time.sleep(0.2)
+      assert _state(peer.pid) == "T"
+    time.sleep(0.2)
+    assert _state(peer.pid) != "T"
+  finally:
+    peer.kill()
+    peer.wait()
