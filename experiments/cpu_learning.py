@@ -106,16 +106,18 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument(
     "--stop-at", type=float, default=None, help="stop at this eval success (default: --target)"
   )
-  p.add_argument("--seed", type=int, default=0, help="training seed (a fresh run only)")
+  p.add_argument("--seed", type=int, default=None, help="training seed (a fresh run only; 0)")
   p.add_argument("--time-limit", type=float, default=3 * 3600.0, help="seconds of training")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
   p.add_argument("--env-steps", type=int, default=None, help="with --resume: extend to this many")
   p.add_argument("--report-only", action="store_true", help="only summarise --out")
   args = p.parse_args(argv)
+  if args.resume and args.seed is not None:
+    p.error("--seed applies to a fresh run; --resume continues the run in --out with its seed")
   if not args.report_only:
     from impjax import train_cli
 
-    train_args = ["--resume"] if args.resume else [*TRAIN_ARGS, "--seed", str(args.seed)]
+    train_args = ["--resume"] if args.resume else [*TRAIN_ARGS, "--seed", str(args.seed or 0)]
     if args.resume and args.env_steps is not None:
       train_args = [*train_args, "--env-steps", str(args.env_steps)]
     parser = argparse.ArgumentParser()

@@ -71,3 +71,12 @@ def test_nan_physics_is_caught_per_env(lift):
   # A healthy env in the same batch is unaffected.
   good = control_step(state, jnp.zeros(env.action_size))
   assert float(good.metrics["unstable"]) == 0.0 and float(good.done) == 0.0
+
+
+def test_cpu_learning_refuses_seed_with_resume(tmp_path, capsys):
+  from experiments import cpu_learning
+
+  with pytest.raises(SystemExit) as e:
+    cpu_learning.main(["--resume", "--seed", "1", "--out", str(tmp_path)])
+  assert e.value.code == 2
+  assert "--resume continues the run in --out with its seed" in capsys.readouterr().err
