@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import os
 import pathlib
@@ -838,7 +839,7 @@ def _batch_sizes(args) -> list[int]:
   import jax
 
   if not args.all:
-    return [int(x) for x in str(args.num_envs).split(",") if x.strip()]
+    return _size_list(args.num_envs, [], "--num-envs")
   cap = args.max_envs
   if cap is None:
     cap = CPU_MAX_ENVS if jax.devices()[0].platform == "cpu" else ALL_BATCH_SIZES[-1]
@@ -868,6 +869,7 @@ def annotate_ratios(rows: list[dict[str, Any]]) -> None:
       r["ratio_vs_mjx_env"] = r["control_steps_per_s"] / mjx_row["control_steps_per_s"]
 
 
+@functools.cache  # save_json runs after every configuration; the versions do not change
 def package_versions() -> dict[str, str | None]:
   from importlib import metadata
 
@@ -924,17 +926,45 @@ def guard_row() -> dict[str, Any]:
   return _row("hinge-chain-8", "mjx-kinematics", 1, emitter_guard_ok=not slow, **guard)
 
 
-def _size_list(text: str | None, default: list[int]) -> list[int]:
+def _size_list(text: str | None, default: list[int], flag: str) -> list[int]:
+  """Comma-separated batch sizes (``none``: none; ``None``: the default)."""
   if text is None:
     return default
   if text.strip().lower() == "none":
     return []
-  return [int(x) for x in text.split(",") if x.strip()]
+  bad = SystemExit(f"impjax bench: {flag} wants positive batch sizes like 1,64,1024, got {text!r}")
+  try:
+    sizes = [int(x) for x in text.split(",") if x.strip()]
+  except ValueError:
+    raise bad from None
+  if any(n < 1 for n in sizes):
+    raise bad
+  return sizes
 
 
 def train_batch_sizes(args: argparse.Namespace, sizes: list[int]) -> list[int]:
   """``--train-envs``, else with ``--all`` the smallest and largest batch size, else none."""
-  return _size_list(args.train_envs, sorted({sizes[0], sizes[-1]}) if args.all else [])
+  default = sorted({sizes[0], sizes[-1]}) if args.all else []
+  return _size_list(args.train_envs, default, "--train-envs")
+
+
+def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
+  """Checks the arguments and prints the header; (env overrides, tasks, batch sizes, device)."""
+  import envs_mjx
+  from impjax.train_cli import _parse_kv
+
+  if not args.all and args.task not in envs_mjx.names():
+    raise SystemExit(f"impjax bench: unknown task {args.task!r}; valid tasks: "
+                     f"{', '.join(envs_mjx.names())}")  # fmt: skip
+  overrides = _parse_kv(args.env, "env")
+  tasks = envs_mjx.names() if args.all else [args.task]
+  sizes = _batch_sizes(args)
+  device = device_description()
+  print(f"device: {device}")
+  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+  if overrides:
+    print(f"env overrides: {overrides}")
+  return overrides, tasks, sizes, device
 
 
 def run(args: argparse.Namespace) -> int:
@@ -950,17 +980,9 @@ def run(args: argparse.Namespace) -> int:
   from tqdm import tqdm
 
   import envs_mjx
-  from impjax.train_cli import _parse_kv
 
-  overrides = _parse_kv(args.env, "env")
-  tasks = envs_mjx.names() if args.all else [args.task]
-  sizes = _batch_sizes(args)
-  overhead_sizes = set(_size_list(args.overhead_envs, sizes))
-  device = device_description()
-  print(f"device: {device}")
-  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-  if overrides:
-    print(f"env overrides: {overrides}")
+  overrides, tasks, sizes, device = start(args)
+  overhead_sizes = set(_size_list(args.overhead_envs, sizes, "--overhead-envs"))
   rows: list[dict[str, Any]] = [guard_row()]
 
   controlled = args.backend == "c"
@@ -1045,8 +1067,10 @@ def run(args: argparse.Namespace) -> int:
   return finish(args, device, overrides, rows)
 
 
-def finish(args: argparse.Namespace, device: str, overrides: dict, rows: list[dict]) -> int:
-  """Ratios, the tables, the figure and the complete JSON."""
+def finish(
+  args: argparse.Namespace, device: str, overrides: dict, rows: list[dict], complete: bool = True
+) -> int:
+  """Ratios, the tables, the figure and the JSON (``complete`` unless some rows are missing)."""
   annotate_ratios(rows)
   print()
   print_table(rows)
@@ -1056,7 +1080,7 @@ def finish(args: argparse.Namespace, device: str, overrides: dict, rows: list[di
     plot_throughput(rows, plot, device)
     print(f"wrote {plot}")
   if args.json is not None:
-    save_json(args.json, device, overrides, rows, complete=True)
+    save_json(args.json, device, overrides, rows, complete=complete)
     print(f"wrote {args.json}")
   return 0
 

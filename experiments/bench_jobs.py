@@ -210,21 +210,10 @@ def run(args: argparse.Namespace) -> int:
   # Workers allocate device memory as they go; the default (75 % of it up front, per
   # process) would leave nothing for the second worker.
   os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-  import envs_mjx
   from experiments import bench
-  from impjax.train_cli import _parse_kv
 
-  overrides = _parse_kv(args.env, "env")
-  tasks = envs_mjx.names() if args.all else [args.task]
-  if args.task not in envs_mjx.names():
-    raise SystemExit(f"unknown task {args.task!r}; registered: {', '.join(envs_mjx.names())}")
-  sizes = bench._batch_sizes(args)
+  overrides, tasks, sizes, device = bench.start(args)
   train_sizes = bench.train_batch_sizes(args, sizes)
-  device = bench.device_description()
-  print(f"device: {device}")
-  print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-  if overrides:
-    print(f"env overrides: {overrides}")
   rows = [bench.guard_row()]
 
   specs = plan(tasks, sizes, train_sizes, args.jobs)
@@ -256,10 +245,8 @@ def run(args: argparse.Namespace) -> int:
     return 130
   if not args.no_c:
     rows += c_baseline_rows(args, tasks, overrides, rows, workdir)
-  rc = bench.finish(args, device, overrides, rows)
+  rc = bench.finish(args, device, overrides, rows, complete=not failed)
   if failed:
     print(f"{len(failed)} worker(s) failed: {', '.join(failed)} (logs in {workdir}/)")
-    if args.json is not None:  # the JSON stays marked incomplete
-      bench.save_json(args.json, device, overrides, rows, complete=False)
     return 1
   return rc

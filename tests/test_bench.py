@@ -88,9 +88,9 @@ def test_worker_argv_parses_back_to_the_workers_share(tmp_path):
   assert argv[1:3] == ["-m", "experiments.bench"]
   w = _parser().parse_args(argv[3:])
   assert (w.task, w.all, w.jobs, w.steps, w.seed) == ("door", False, 1, 7, 3)
-  assert bench._size_list(w.num_envs, []) == [4, 1024]
+  assert bench._size_list(w.num_envs, [], "--num-envs") == [4, 1024]
   assert bench.train_batch_sizes(w, [4, 1024]) == []  # "none", not the --all default
-  assert bench._size_list(w.overhead_envs, [4, 1024]) == [16384]
+  assert bench._size_list(w.overhead_envs, [4, 1024], "--overhead-envs") == [16384]
   assert w.no_primitive and w.no_c and w.no_sac and w.env == ["solver_iterations=2"]
   assert w.timing_lock == str(tmp_path / "lock") and w.json == part
   assert w.save_reset == part.with_suffix(".npz")
@@ -153,3 +153,18 @@ def test_timing_lock_stops_the_other_workers_meanwhile(tmp_path, monkeypatch):
   finally:
     peer.kill()
     peer.wait()
+
+
+def test_bad_task_and_sizes_are_clear_errors(capsys):
+  import pytest
+
+  for argv, match in (
+    (["--task", "lfit"], "unknown task 'lfit'; valid tasks: .*lift"),
+    (["--num-envs", "1,sixty"], "--num-envs wants positive batch sizes"),
+    (["--num-envs", "0"], "--num-envs wants positive batch sizes"),
+    (["--jobs", "2", "--task", "lfit"], "unknown task 'lfit'"),
+  ):
+    with pytest.raises(SystemExit, match=match):
+      bench.run(_parser().parse_args(argv))
+  with pytest.raises(SystemExit, match="--train-envs wants"):
+    bench.train_batch_sizes(_parser().parse_args(["--train-envs", "x"]), [1])
