@@ -951,13 +951,19 @@ def train_batch_sizes(args: argparse.Namespace, sizes: list[int]) -> list[int]:
 def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   """Checks the arguments and prints the header; (env overrides, tasks, batch sizes, device)."""
   import envs_mjx
+  from envs_mjx.base import apply_overrides
   from impjax.train_cli import _parse_kv
 
   if not args.all and args.task not in envs_mjx.names():
     raise SystemExit(f"impjax bench: unknown task {args.task!r}; valid tasks: "
                      f"{', '.join(envs_mjx.names())}")  # fmt: skip
-  overrides = _parse_kv(args.env, "env")
   tasks = envs_mjx.names() if args.all else [args.task]
+  try:  # a bad --env would otherwise end in a traceback after the header, or in a worker
+    overrides = _parse_kv(args.env, "env")
+    for task in tasks:
+      apply_overrides(envs_mjx.default_config(task), overrides)
+  except (ValueError, TypeError) as e:
+    raise SystemExit(f"impjax bench: --env: {e}") from None
   sizes = _batch_sizes(args)
   device = device_description()
   print(f"device: {device}")

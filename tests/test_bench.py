@@ -155,7 +155,7 @@ def test_timing_lock_stops_the_other_workers_meanwhile(tmp_path, monkeypatch):
     peer.wait()
 
 
-def test_bad_task_and_sizes_are_clear_errors(capsys):
+def test_bad_task_sizes_and_env_are_clear_errors(capsys):
   import pytest
 
   for argv, match in (
@@ -163,6 +163,9 @@ def test_bad_task_and_sizes_are_clear_errors(capsys):
     (["--num-envs", "1,sixty"], "--num-envs wants positive batch sizes"),
     (["--num-envs", "0"], "--num-envs wants positive batch sizes"),
     (["--jobs", "2", "--task", "lfit"], "unknown task 'lfit'"),
+    (["--env", "solver_iters=2"], "--env: unknown env option 'solver_iters'; .*solver_iterations"),
+    (["--all", "--env", "beta"], "--env: env override 'beta' is not KEY=VALUE"),
+    (["--jobs", "2", "--env", "nope=1"], "--env: unknown env option 'nope'"),
   ):
     with pytest.raises(SystemExit, match=match):
       bench.run(_parser().parse_args(argv))
