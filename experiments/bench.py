@@ -53,7 +53,9 @@ NUM_DISTINCT_RESETS = 8
 def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--task", default="lift", help="registered task (envs_mjx.names())")
   parser.add_argument(
-    "--num-envs", default="1,64,1024", help="comma-separated batch sizes (default 1,64,1024)"
+    "--num-envs",
+    default=None,
+    help="comma-separated batch sizes (default 1,64,1024; with --all: 1..16384, or these)",
   )
   parser.add_argument(
     "--steps", type=int, default=5, help="control steps per timed scan (default 5)"
@@ -838,8 +840,8 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
 def _batch_sizes(args) -> list[int]:
   import jax
 
-  if not args.all:
-    return _size_list(args.num_envs, [], "--num-envs")
+  if not args.all or args.num_envs is not None:
+    return _size_list(args.num_envs, [] if args.all else [1, 64, 1024], "--num-envs")
   cap = args.max_envs
   if cap is None:
     cap = CPU_MAX_ENVS if jax.devices()[0].platform == "cpu" else ALL_BATCH_SIZES[-1]

@@ -171,3 +171,10 @@ def test_bad_task_sizes_and_env_are_clear_errors(capsys):
       bench.run(_parser().parse_args(argv))
   with pytest.raises(SystemExit, match="--train-envs wants"):
     bench.train_batch_sizes(_parser().parse_args(["--train-envs", "x"]), [1])
+
+
+def test_all_takes_explicit_batch_sizes():
+  # --all walks 1..16384 unless --num-envs names the sizes (one device call at the best batch).
+  assert bench._batch_sizes(_parser().parse_args(["--all", "--num-envs", "16384"])) == [16384]
+  assert bench._batch_sizes(_parser().parse_args(["--all", "--max-envs", "4"])) == [1, 4]
+  assert bench._batch_sizes(_parser().parse_args([])) == [1, 64, 1024]
