@@ -16,6 +16,7 @@ have exited, from the reset states the workers saved (the same 8 resets, tiled).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -90,6 +91,18 @@ def _write_pids(path: pathlib.Path | None, procs: list[subprocess.Popen]) -> Non
     tmp.replace(path)
 
 
+@contextlib.contextmanager
+def _holding(lock: str) -> Any:
+  import fcntl
+
+  with open(lock, "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    try:
+      yield
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def _resume_if_unlocked(lock: str, procs: list[subprocess.Popen]) -> None:
   """SIGCONT every worker unless one holds the lock: a worker that died while timing must not
   leave the others stopped (with the lock free, nobody is stopped on purpose)."""
@@ -132,8 +145,11 @@ def run_workers(
       while pending and len(running) < jobs:
         name = pending.pop(0)
         log = open(workdir / f"{name}.log", "w")  # noqa: SIM115 (closed when it exits)
-        running[name] = (subprocess.Popen(argvs[name], stdout=log, stderr=log, env=env), log)
-        _write_pids(pids_file, [p for p, _ in running.values()])
+        # Launched with the lock held, so a worker that is timing now cannot miss the newcomer
+        # in LOCK.pids (it would compile unpaused beside the timing); waits for that timing.
+        with _holding(lock) if pause else contextlib.nullcontext():
+          running[name] = (subprocess.Popen(argvs[name], stdout=log, stderr=log, env=env), log)
+          _write_pids(pids_file, [p for p, _ in running.values()])
         bar.set_postfix_str(" ".join(running))
       for name, (proc, log) in list(running.items()):
         if proc.poll() is None:

@@ -178,3 +178,31 @@ def test_all_takes_explicit_batch_sizes():
   assert bench._batch_sizes(_parser().parse_args(["--all", "--num-envs", "16384"])) == [16384]
   assert bench._batch_sizes(_parser().parse_args(["--all", "--max-envs", "4"])) == [1, 4]
   assert bench._batch_sizes(_parser().parse_args([])) == [1, 64, 1024]
+
+
+def test_no_worker_starts_while_another_times(tmp_path, monkeypatch):
+  # A worker launched during a timing would compile unpaused beside it: the parent waits.
+  import sys
+  import threading
+  import time
+
+  from experiments import bench_jobs
+
+  lock = str(tmp_path / "lock")
+  monkeypatch.setattr(bench, "TIMING_LOCK", lock)
+  started = tmp_path / "started"
+  record = f"import time; open({str(started)!r}, 'w').write(repr(time.time()))"
+  argv = [sys.executable, "-c", record]
+  released = []
+
+  def time_something():
+    with bench.timing_lock():
+      time.sleep(1.0)
+      released.append(time.time())
+
+  timer = threading.Thread(target=time_something)
+  timer.start()
+  time.sleep(0.2)  # the timing holds the lock now
+  assert bench_jobs.run_workers({"w": argv}, tmp_path, jobs=1, lock=lock) == []
+  timer.join()
+  assert float(started.read_text()) >= released[0]
