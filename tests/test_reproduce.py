@@ -203,6 +203,12 @@ def test_task_resolution_and_cli_errors(report, capsys):
   assert reproduce.run(_args(tasks="lfit")) == 2
   assert "unknown task" in capsys.readouterr().err
   assert reproduce.run(_args(methods="mapl")) == 2
+  # Bad overrides stop before any training, naming the valid options.
+  assert reproduce.run(_args(tasks="door", env=["solver_iters=2"])) == 2
+  assert "--env: unknown env option 'solver_iters'" in capsys.readouterr().err
+  assert reproduce.run(_args(tasks="door", sac=["batch=64"])) == 2
+  err = capsys.readouterr().err
+  assert "--sac:" in err and "batch_size" in err.split("valid options:")[1]
   assert reproduce.run(_args(report_only=True, out=os.path.join(out, "empty"))) == 2
   assert reproduce.run(_args(report_only=True, out=out)) == 0
 
