@@ -42,8 +42,11 @@ def names() -> list[str]:
   return sorted(_available())
 
 
-def default_config(name: str):
-  return importlib.import_module(_module(name)).default_config()
+def default_config(name: str, **overrides: Any):
+  """Task ``name``'s TaskConfig, ``overrides`` applied (unknown options raise ValueError)."""
+  from envs_mjx.base import apply_overrides
+
+  return apply_overrides(importlib.import_module(_module(name)).default_config(), overrides)
 
 
 def _module(name: str) -> str:
@@ -55,8 +58,4 @@ def _module(name: str) -> str:
 
 def make(name: str, **overrides: Any):
   """Builds task ``name``; ``overrides`` replace TaskConfig, controller or primitive fields."""
-  from envs_mjx.base import apply_overrides
-
-  module = importlib.import_module(_module(name))
-  config = apply_overrides(module.default_config(), overrides)
-  return module.make(config)
+  return importlib.import_module(_module(name)).make(default_config(name, **overrides))

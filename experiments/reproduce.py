@@ -150,19 +150,17 @@ def run(args: argparse.Namespace) -> int:
   if not tasks:
     return _error("none of the requested tasks is available")
 
-  from envs_mjx.base import apply_overrides
   from impjax.agents import config as sac_config
 
   try:  # before any training: a bad --env would otherwise end the run with a traceback
     for task in tasks:
-      apply_overrides(envs_mjx.default_config(task), env_overrides)
+      envs_mjx.default_config(task, **env_overrides)
   except (ValueError, TypeError) as e:
     return _error(f"--env: {e}")
   try:
     sac = sac_config.get_config(args.preset, **sac_overrides)
   except (ValueError, TypeError) as e:
-    valid = ", ".join(f.name for f in dataclasses.fields(sac_config.SACConfig))
-    return _error(f"--sac: {e}; valid options: {valid}")
+    return _error(f"--sac: {e}")
   seeds = [args.seed_offset + i for i in range(args.seeds)]
   run_info = dict(
     preset=args.preset,

@@ -115,4 +115,8 @@ def get_config(name: str = DEFAULT_PRESET, **overrides) -> SACConfig:
   """A preset by name, with field overrides; unknown names raise ValueError."""
   if name not in PRESETS:
     raise ValueError(f"unknown SAC preset {name!r}; valid: {sorted(PRESETS)}")
+  valid = [f.name for f in dataclasses.fields(SACConfig)]
+  for key in overrides:
+    if key not in valid:
+      raise ValueError(f"unknown SAC option {key!r}; valid options: {', '.join(valid)}")
   return PRESETS[name]().replace(**overrides)
