@@ -181,6 +181,19 @@ def signal_pids(pids: Sequence[int], sig: int) -> None:
 
 
 @contextlib.contextmanager
+def file_lock(path: str) -> Any:
+  """Holds an exclusive ``flock`` on ``path`` (blocking until it is free)."""
+  import fcntl
+
+  with open(path, "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    try:
+      yield
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
 def timing_lock() -> Any:
   """Holds the ``TIMING_LOCK`` file lock (no-op without one) for the enclosed timing.
 
@@ -191,18 +204,15 @@ def timing_lock() -> Any:
   if TIMING_LOCK is None:
     yield
     return
-  import fcntl
   import signal
 
-  with open(TIMING_LOCK, "a") as f:
-    fcntl.flock(f, fcntl.LOCK_EX)
+  with file_lock(TIMING_LOCK):
     peers = peer_pids(TIMING_LOCK)
     signal_pids(peers, signal.SIGSTOP)
     try:
       yield
     finally:
       signal_pids(peers, signal.SIGCONT)
-      fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def time_call(
@@ -953,7 +963,6 @@ def train_batch_sizes(args: argparse.Namespace, sizes: list[int]) -> list[int]:
 def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   """Checks the arguments and prints the header; (env overrides, tasks, batch sizes, device)."""
   import envs_mjx
-  from envs_mjx.base import apply_overrides
   from impjax.train_cli import _parse_kv
 
   if not args.all and args.task not in envs_mjx.names():
@@ -963,7 +972,7 @@ def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   try:  # a bad --env would otherwise end in a traceback after the header, or in a worker
     overrides = _parse_kv(args.env, "env")
     for task in tasks:
-      apply_overrides(envs_mjx.default_config(task), overrides)
+      envs_mjx.default_config(task, **overrides)
   except (ValueError, TypeError) as e:
     raise SystemExit(f"impjax bench: --env: {e}") from None
   sizes = _batch_sizes(args)

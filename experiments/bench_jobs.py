@@ -91,18 +91,6 @@ def _write_pids(path: pathlib.Path | None, procs: list[subprocess.Popen]) -> Non
     tmp.replace(path)
 
 
-@contextlib.contextmanager
-def _holding(lock: str) -> Any:
-  import fcntl
-
-  with open(lock, "a") as f:
-    fcntl.flock(f, fcntl.LOCK_EX)
-    try:
-      yield
-    finally:
-      fcntl.flock(f, fcntl.LOCK_UN)
-
-
 def _resume_if_unlocked(lock: str, procs: list[subprocess.Popen]) -> None:
   """SIGCONT every worker unless one holds the lock: a worker that died while timing must not
   leave the others stopped (with the lock free, nobody is stopped on purpose)."""
@@ -147,7 +135,7 @@ def run_workers(
         log = open(workdir / f"{name}.log", "w")  # noqa: SIM115 (closed when it exits)
         # Launched with the lock held, so a worker that is timing now cannot miss the newcomer
         # in LOCK.pids (it would compile unpaused beside the timing); waits for that timing.
-        with _holding(lock) if pause else contextlib.nullcontext():
+        with bench.file_lock(lock) if pause else contextlib.nullcontext():
           running[name] = (subprocess.Popen(argvs[name], stdout=log, stderr=log, env=env), log)
           _write_pids(pids_file, [p for p, _ in running.values()])
         bar.set_postfix_str(" ".join(running))
