@@ -170,7 +170,8 @@ def learning_curves(
   """One subplot per task; per method a mean line with a ±std band and the convergence point.
 
   ``panels[task][method]`` holds ``x``, ``mean``, ``std`` (equal-length sequences) and
-  optionally ``converged_x`` (NaN or absent: never converged) and ``converged_label``.
+  optionally ``converged_x`` (NaN or absent: never converged), ``converged_label`` and
+  ``target`` (a dotted horizontal line, e.g. the paper's success rate).
   """
   plt = _plt()
   tasks = list(panels)
@@ -183,6 +184,9 @@ def learning_curves(
       color = METHOD_COLORS.get(method)
       (line,) = ax.plot(x, mean, label=method, color=color)
       ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+      target = curve.get("target")
+      if target is not None:
+        ax.axhline(float(target), color=line.get_color(), ls=":", lw=1)
       cx = float(curve.get("converged_x", math.nan))
       if math.isfinite(cx):
         ax.axvline(cx, color=line.get_color(), ls="--", lw=1)

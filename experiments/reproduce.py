@@ -14,7 +14,8 @@ is reused unless ``--force``; one saved right after training, marked ``"final_ev
 "pending"``, is finished from the saved params without retraining, so a run cut off during its
 final evaluation keeps its curves), ``params/<task>-<method>/`` (final params, leading seed axis)
 and the report: ``success_table.{md,json}``, ``max_force.{png,json}``,
-``compositionality.{png,json}``, ``learning_curves.{png,json}``, ``stiffness_profiles.png``
+``compositionality.{png,json}``, ``learning_curves.{png,json}`` (eval return; ``success_curves.png``
+the eval success rate beside it), ``stiffness_profiles.png``
 (and ``ablation.{png,md,json}``). ``--report-only`` redraws the report from ``results/``.
 
 Derived numbers all come from :mod:`impjax.metrics`: success mean ± std over seeds; max force
@@ -598,10 +599,16 @@ def summarize(result: dict[str, Any]) -> dict[str, Any]:
     wall = np.mean(np.asarray(curve["walltime"], float), axis=0)
     conv = metrics.convergence_time(steps, mean)
     conv_wall = metrics.convergence_time(wall, mean)
+    # Success beside the return: on Wipe the return fell while success rose (a policy that
+    # swaps one-step atomic calls for long push strokes earns fewer per-call rewards).
+    succ = np.asarray(curve["episode_success"], float)
+    _, succ_mean, succ_std = metrics.mean_std_over_seeds(succ)
     learning.update(
       walltime=wall.tolist(),
       mean=mean.tolist(),
       std=std.tolist(),
+      success_mean=succ_mean.tolist(),
+      success_std=succ_std.tolist(),
       normalization={"lo": lo, "hi": hi},
       convergence={
         "index": conv.index,
@@ -829,6 +836,21 @@ def write_report(
     }
   if panels:
     plots.learning_curves(panels, path=path("learning_curves.png"))
+    success_panels = {
+      t: {
+        m: {
+          "x": summaries[(t, m)]["learning"]["env_steps"],
+          "mean": summaries[(t, m)]["learning"]["success_mean"],
+          "std": summaries[(t, m)]["learning"]["success_std"],
+          "target": res[(t, m)].get("time_to_success", {}).get("target"),
+        }
+        for m in by_method
+      }
+      for t, by_method in panels.items()
+    }
+    plots.learning_curves(
+      success_panels, path=path("success_curves.png"), ylabel="eval success rate"
+    )
   _dump(
     path("learning_curves.json"),
     {t: {m: summaries[(t, m)]["learning"] for m in methods if (t, m) in res} for t in tasks},

@@ -110,6 +110,7 @@ def test_report_files_have_the_papers_structure(report):
     "compositionality.json",
     "learning_curves.png",
     "learning_curves.json",
+    "success_curves.png",
     "stiffness_profiles.png",
   }
   assert expected <= set(paths)
@@ -167,6 +168,9 @@ def test_report_numbers_equal_impjax_metrics(report):
     assert lc["convergence"]["index"] == conv.index
     assert lc["convergence"]["env_steps"] == pytest.approx(conv.step)
     assert lc["convergence"]["wall_s"] == pytest.approx(wall.step)
+    succ = np.asarray(r["curve"]["episode_success"], float)  # [seeds, evals]
+    np.testing.assert_allclose(lc["success_mean"], succ.mean(axis=0))
+    np.testing.assert_allclose(lc["success_std"], succ.std(axis=0))
   # The hand-made maple curve: normalised by its own range, converged where it reaches 2.
   assert curves["toy"]["maple"]["convergence"]["index"] == 2
 
