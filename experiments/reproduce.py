@@ -817,8 +817,9 @@ def write_report(
     },
   )
 
-  # Learning curves with the convergence point.
+  # Learning curves with the convergence point, and the same evals' success rate.
   panels: dict[str, dict[str, dict]] = {}
+  success_panels: dict[str, dict[str, dict]] = {}
   for t, m in keys:
     lr = summaries[(t, m)]["learning"]
     if "mean" not in lr:
@@ -834,20 +835,14 @@ def write_report(
       "converged_x": c["env_steps"],
       "converged_label": label,
     }
+    success_panels.setdefault(t, {})[m] = {
+      "x": lr["env_steps"],
+      "mean": lr["success_mean"],
+      "std": lr["success_std"],
+      "target": res[(t, m)].get("time_to_success", {}).get("target"),
+    }
   if panels:
     plots.learning_curves(panels, path=path("learning_curves.png"))
-    success_panels = {
-      t: {
-        m: {
-          "x": summaries[(t, m)]["learning"]["env_steps"],
-          "mean": summaries[(t, m)]["learning"]["success_mean"],
-          "std": summaries[(t, m)]["learning"]["success_std"],
-          "target": res[(t, m)].get("time_to_success", {}).get("target"),
-        }
-        for m in by_method
-      }
-      for t, by_method in panels.items()
-    }
     plots.learning_curves(
       success_panels, path=path("success_curves.png"), ylabel="eval success rate"
     )
