@@ -234,17 +234,21 @@ def _train(
   from tqdm import tqdm
 
   import envs_mjx
+  import impjax
   from impjax import checkpoint
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
   from impjax.metrics import reaches_target
   from impjax.run_logging import RunLogger
+  from impjax.startup import StartupTimer
 
+  startup = StartupTimer(impjax.START_TIME)
   restore = None
   if resume:
     restore = checkpoint.latest_step(out)
     if restore is None:
       return _error(f"{out} has no checkpoint to resume from")
+  startup.enter("build")
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
   if "prefill_env_steps" not in run_cfg["sac_overrides"]:
@@ -275,7 +279,25 @@ def _train(
 
   best = BestEval(_best_success(logged))
 
+  def status_fn(phase: str) -> None:
+    if not startup.enter(phase):
+      return
+    if phase != "training":
+      bar.set_description(startup.label(phase))
+      if not progress:
+        print(f"[{time.time() - t_start:7.1f}s] {startup.label(phase)}", flush=True)
+      return
+    bar.set_description("training")
+    info = startup.breakdown()
+    info["first_epoch_s"] = first_epoch.get("s")
+    with open(os.path.join(out, "startup.json"), "w") as f:
+      json.dump(info, f, indent=1)
+    tqdm.write(startup.describe(), file=sys.stdout)
+
+  first_epoch: dict[str, float] = {}
+
   def progress_fn(env_steps: int, metrics: dict) -> None:
+    first_epoch.setdefault("s", time.time() - impjax.START_TIME)
     if "eval/episode_success" in metrics:
       best.update(metrics["eval/episode_success"])
     metrics = {
@@ -328,6 +350,7 @@ def _train(
       state_checkpoint_fn=state_fn,
       restore_state_fn=restore_fn if resume else None,
       time_limit_s=time_limit_s,
+      status_fn=status_fn,
       stop_fn=(
         (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
         if stop_at_success is not None

@@ -68,9 +68,22 @@ def set_info(env_state: Any, values: Mapping[str, Any]) -> Any:
   return env_state.replace(info=info)
 
 
+def batched(env: PrimitiveEnv, method: str) -> Callable:
+  """`jit(vmap(env.<method>))`, one per env object.
+
+  Nested inside the prefill, training-epoch and eval programs, the same jitted function is
+  traced once and its jaxpr reused (JAX caches traces per function and input shapes): tracing
+  MJX's step in Python costs seconds on a small CPU, every time a new program contains it.
+  """
+  cache = env.__dict__.setdefault("_impjax_batched", {})
+  if method not in cache:
+    cache[method] = jax.jit(jax.vmap(getattr(env, method)))
+  return cache[method]
+
+
 def init_rollout(env: PrimitiveEnv, keys: jax.Array) -> RolloutState:
   """Resets one env per key."""
-  env_state = jax.vmap(env.reset)(keys)
+  env_state = batched(env, "reset")(keys)
   n = keys.shape[0]
   return RolloutState(
     env_state=env_state,
@@ -107,7 +120,7 @@ def control_step(
   decision_obs = _select(needs, state.obs, rollout.decision_obs)
   decision_action = _select(needs, action, rollout.decision_action)
 
-  nstate = jax.vmap(env.control_step)(state, action)
+  nstate = batched(env, "control_step")(state, action)
   finished = nstate.info["primitive_done"].astype(bool)
   valid = nstate.info["transition_valid"].astype(bool)
   done = finished & (nstate.done > 0.5)
@@ -140,7 +153,7 @@ def control_step(
   }
 
   def reset_done(s):
-    fresh = jax.vmap(env.reset)(jax.random.split(key_reset, n))
+    fresh = batched(env, "reset")(jax.random.split(key_reset, n))
     if keep:
       fresh = fresh.replace(info={**fresh.info, **{k: s.info[k] for k in keep}})
     return _select(done, fresh, s)
@@ -197,7 +210,7 @@ def make_evaluator(
     policy_params: Params, key: jax.Array, info: Mapping[str, Any] | None = None
   ) -> dict[str, jax.Array]:
     key_reset, key_roll = jax.random.split(key)
-    state = jax.vmap(env.reset)(jax.random.split(key_reset, num_envs))
+    state = batched(env, "reset")(jax.random.split(key_reset, num_envs))
     state = set_info(state, info or {})
     carry = _EvalCarry(
       env_state=state,
@@ -224,7 +237,7 @@ def make_evaluator(
       sequence = c.sequence.at[rows, jnp.where(needs, c.calls, num_control_steps)].set(
         primitive, mode="drop"
       )
-      ns = jax.vmap(env.control_step)(s, action)
+      ns = batched(env, "control_step")(s, action)
       finished = ns.info["primitive_done"].astype(bool) & c.active
       done = finished & (ns.done > 0.5)
       new = _EvalCarry(

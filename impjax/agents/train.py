@@ -331,6 +331,7 @@ def train(
   replica_seeds: Sequence[int] | None = None,
   time_limit_s: float | None = None,
   stop_fn: Callable[[Metrics], bool] | None = None,
+  status_fn: Callable[[str], None] | None = None,
 ) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
   """Trains hybrid SAC on `env`; returns `(make_policy, params, metrics)` (Brax style).
 
@@ -365,7 +366,11 @@ def train(
   `time_limit_s` ends training after the first epoch that finishes past that many seconds of
   wall-clock (prefill and compilation included); `stop_fn(metrics)` is asked after every eval
   and ends training when it returns True (e.g. once eval success reaches a target).
+
+  `status_fn(phase)` is told when each start-up phase begins ("init", "prefill", "epoch 1",
+  "eval", "training"), so a caller can say what the first, compiling minutes are spent on.
   """
+  status = status_fn or (lambda phase: None)
   config = config or get_config()
   if (num_epochs is None) == (num_env_steps is None):
     raise ValueError("give exactly one of num_epochs and num_env_steps")
@@ -489,6 +494,7 @@ def train(
     info0 = {k: jnp.stack([jnp.asarray(v)] * local_count) for k, v in rep_info.items()}
   else:
     keys, info0 = jax.random.PRNGKey(seed), {}
+  status("init")
   ts = init_fn(jnp.stack([keys] * local_count), info0)
 
   env_steps = 0
@@ -500,6 +506,7 @@ def train(
     ts = jax.tree.map(lambda new, old: jax.device_put(new, old.sharding), restored, ts)
     start_epoch = int(np.asarray(restored.epoch).reshape(-1)[0])
   elif prefill_steps > 0:
+    status("prefill")
     ts, pstats = prefill_fn(ts)
     env_steps += prefill_env_steps
     pstats = _host_metrics(jax.device_get(_unreplicate(pstats)), replicated)
@@ -508,6 +515,8 @@ def train(
   last_good = _unreplicate(ts.learner).agent_params()
 
   for epoch in range(start_epoch, num_epochs):
+    if epoch == start_epoch:
+      status(f"epoch {epoch + 1}")
     t0 = time.time()
     ts, m = epoch_fn(ts)
     m = _host_metrics(jax.device_get(_unreplicate(m)), replicated)
@@ -554,12 +563,14 @@ def train(
     timed_out = time_limit_s is not None and time.time() - start >= time_limit_s
     last = epoch == num_epochs - 1 or timed_out
     if eval_fn is not None and ((epoch + 1) % eval_every == 0 or last):
+      status("eval")
       metrics.update(eval_fn(last_good, epoch + 1))
       if stop_fn is not None and stop_fn(metrics):
         last = True
     metrics["training/stopped_early"] = float(last and epoch != num_epochs - 1)
     if progress_fn is not None:
       progress_fn(env_steps, metrics)
+    status("training")
     if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
       checkpoint_fn(epoch + 1, env_steps, last_good)
     if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
