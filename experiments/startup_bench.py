@@ -73,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
       f"{rw['compile_s']:8.1f} {rw['cache_hits']:>5}/{rw['programs']:<5}"
     )
   print(f"{'first epoch at':<18} {cold['first_epoch_s']:8.1f} {'':>8} {warm['first_epoch_s']:8.1f}")
-  print(f"{'whole process':<18} {cold['process_wall_s']:8.1f} {'':>8} {warm['process_wall_s']:8.1f}")
+  pw = (cold["process_wall_s"], warm["process_wall_s"])
+  print(f"{'whole process':<18} {pw[0]:8.1f} {'':>8} {pw[1]:8.1f}")
   if args.tests:
     c, w = results["tests_cold_s"], results["tests_warm_s"]
     print(f"{'test suite':<18} {c:8.1f} {'':>8} {w:8.1f}   (warm/cold {w / c:.2f})")
