@@ -69,7 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--env-steps", type=int, default=500_000, help="low-level steps per seed, prefill included"
   )
-  p.add_argument("--eval-every", type=int, default=10, help="epochs between curve points")
+  p.add_argument("--eval-every", type=int, default=None,
+    help="epochs between curve points (default: the preset's eval_every_env_steps)")
   p.add_argument("--curve-episodes", type=int, default=20, help="episodes per curve point")
   p.add_argument("--success-episodes", type=int, default=20, help="final success episodes")
   p.add_argument("--force-episodes", type=int, default=500, help="final force/sketch episodes")
@@ -265,7 +266,7 @@ def run_experiment(
   num_control_steps: int,
   num_env_steps: int | None = None,
   num_epochs: int | None = None,
-  eval_every: int = 10,
+  eval_every: int | None = None,
   curve_episodes: int = 20,
   success_episodes: int = 20,
   force_episodes: int = 500,

@@ -34,7 +34,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     help=f"low-level control steps over all envs, prefill included (default "
     f"{DEFAULTS['env_steps']}; with --resume: extend the run to this many)",
   )
-  p.add_argument("--eval-every", type=int, default=10, help="epochs between evals/checkpoints")
+  p.add_argument(
+    "--eval-every",
+    type=int,
+    default=None,
+    help="epochs between evals/checkpoints (default: the preset's eval_every_env_steps)",
+  )
+  p.add_argument(
+    "--eval-every-steps",
+    type=int,
+    default=None,
+    metavar="ENV_STEPS",
+    help="env steps between evals/checkpoints, rounded to whole epochs (instead of --eval-every)",
+  )
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
   p.add_argument("--out", default=None, help="run folder (default runs/TASK-METHOD-sSEED)")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -134,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
       seed=args.seed,
       env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
       eval_every=args.eval_every,
+      eval_every_steps=args.eval_every_steps,
       eval_envs=args.eval_envs,
       env_overrides=env_overrides,
       sac_overrides=sac_overrides,
@@ -258,6 +271,10 @@ def _train(
     run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
     checkpoint.write_config(out, run_cfg)
   num_envs = run_cfg["num_envs"]
+  # Eval cadence: --eval-every (epochs) wins, else --eval-every-steps, else the preset's.
+  eval_every = run_cfg.get("eval_every") or sac.epochs_for(
+    run_cfg.get("eval_every_steps") or sac.eval_every_env_steps, num_envs
+  )
   horizon = env.config.horizon
   eval_fn = sac_train.make_eval_fn(
     env,
@@ -344,9 +361,9 @@ def _train(
       num_env_steps=total,
       progress_fn=progress_fn,
       eval_fn=eval_fn,
-      eval_every=run_cfg["eval_every"],
+      eval_every=eval_every,
       checkpoint_fn=params_fn,
-      checkpoint_every=run_cfg["eval_every"],
+      checkpoint_every=eval_every,
       state_checkpoint_fn=state_fn,
       restore_state_fn=restore_fn if resume else None,
       time_limit_s=time_limit_s,

@@ -1,5 +1,6 @@
 """SACConfig presets and epoch sizing."""
 
+import numpy as np
 import pytest
 
 from impjax.agents import config
@@ -10,7 +11,8 @@ def test_paper_preset_matches_the_paper_tables():
   assert c.policy_hidden_layer_sizes == c.q_hidden_layer_sizes == (512, 512)
   assert c.policy_learning_rate == c.q_learning_rate == c.alpha_learning_rate == 3e-5
   assert (c.batch_size, c.tau, c.discount, c.replay_capacity) == (1024, 1e-3, 0.99, 1_000_000)
-  assert (c.updates_per_epoch, c.entropy_schedule_epochs) == (1000, 200)
+  assert (c.updates_per_epoch, c.entropy_schedule_env_steps) == (1000, 630_000)
+  assert c.eval_every_env_steps == 3000
   assert c.rollout_steps(num_envs=1) == 3000 and c.rollout_steps(num_envs=7) == 429
   assert c.prefill_steps(num_envs=1) == 30_000
 
@@ -61,3 +63,41 @@ def test_max_alpha_caps_both_temperatures():
   assert log_alpha_after_step(base.replace(max_alpha=2.0)) == free  # cap not reached
   with pytest.raises(ValueError, match="max_alpha"):
     base.replace(max_alpha=0.0)
+
+
+@pytest.mark.parametrize("num_envs", [16, 64])
+def test_entropy_schedule_and_eval_cadence_are_in_env_steps(num_envs):
+  """The high-entropy phase ends at the same env step whatever num_envs (toy env, no MJX)."""
+  from impjax.agents import toy_env, train
+
+  cfg = config.fast().replace(
+    policy_hidden_layer_sizes=(8,),
+    q_hidden_layer_sizes=(8,),
+    batch_size=16,
+    replay_capacity=4096,
+    rollout_steps_per_env=4,
+    num_chunks=1,
+    updates_per_epoch=1,
+    prefill_env_steps=64,
+    entropy_schedule_env_steps=512,
+    eval_every_env_steps=256,
+  )
+  seen, evals = [], []
+  train.train(
+    toy_env.ToyPrimitiveEnv(),
+    cfg,
+    num_envs=num_envs,
+    num_env_steps=1024,
+    progress_fn=lambda steps, m: seen.append((steps, m["training/target_entropy_s"])),
+    eval_fn=lambda params, epoch: evals.append(epoch) or {},
+  )
+  per_epoch = 4 * num_envs
+  early, late = 0.97 * np.log(3), 0.5 * np.log(3)
+  for steps, target in seen:
+    start = steps - per_epoch  # the epoch's SGD steps see the env steps at its start
+    np.testing.assert_allclose(target, early if start < 512 else late, rtol=1e-6)
+  targets = np.array([t for _, t in seen])
+  assert np.isclose(targets, early).any() and np.isclose(targets, late).any()
+  # Evals every 256 env steps in whole epochs (and after the last).
+  every = round(256 / per_epoch)
+  assert evals[:-1] == list(range(every, len(seen) + 1, every))[: len(evals) - 1]

@@ -23,7 +23,7 @@ CFG = config.fast().replace(
   updates_per_epoch=64,
   num_chunks=2,
   prefill_env_steps=2_000,
-  entropy_schedule_epochs=5,
+  entropy_schedule_env_steps=7_168,  # prefill 2,048 + 5 epochs of 1,024
   discount=0.5,
 )
 EPOCHS = 35

@@ -170,11 +170,11 @@ def test_critic_loss_sampled_next_primitive(loss_fns):
 def test_alpha_losses_and_entropy_schedule(loss_fns):
   _, _, alpha_loss = loss_fns
   t_s, t_p = losses.entropy_targets(
-    jnp.int32(0), num_primitives=K, param_size=P, schedule_epochs=200
+    jnp.int32(0), num_primitives=K, param_size=P, schedule_env_steps=200
   )
   np.testing.assert_allclose([t_s, t_p], [0.97 * np.log(2), 0.0], rtol=1e-6)
   t_s, t_p = losses.entropy_targets(
-    jnp.int32(200), num_primitives=K, param_size=P, schedule_epochs=200
+    jnp.int32(200), num_primitives=K, param_size=P, schedule_env_steps=200
   )
   np.testing.assert_allclose([t_s, t_p], [0.5 * np.log(2), -1.0], rtol=1e-6)
 

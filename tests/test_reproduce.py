@@ -23,7 +23,7 @@ CFG = config.fast().replace(
   updates_per_epoch=4,
   num_chunks=2,
   prefill_env_steps=64,
-  entropy_schedule_epochs=2,
+  entropy_schedule_env_steps=128,
 )
 SEEDS = [0, 1]
 # The toy run's fixed settings; each test adds its seeds, epochs and episode counts.

@@ -27,7 +27,7 @@ CFG = config.fast().replace(
   updates_per_epoch=4,
   num_chunks=2,
   prefill_env_steps=64,
-  entropy_schedule_epochs=2,
+  entropy_schedule_env_steps=128,
 )
 N, EPOCHS, SEED = 8, 2, 1
 BETAS, GAMMAS = [0.0, 1.0], [0.5]

@@ -47,7 +47,14 @@ class SACConfig:
   init_target_entropy_factor_s: float = 0.97
   target_entropy_p: float | None = None  # None: -max_param_dim
   init_target_entropy_p: float = 0.0
-  entropy_schedule_epochs: int = 20
+  # Env steps (low-level control steps over all envs, prefill included) from the start of
+  # training during which the initial (near-uniform) targets hold: a length in env steps means
+  # the same at every num_envs. MAPLE: 30k prefill + 200 epochs x 3000 = 630k. The `fast`
+  # default is measured (docs/design.md, "Entropy phase"): long enough that a near-uniform
+  # policy has put grasp/push/door rewards in the replay on every task.
+  entropy_schedule_env_steps: int = 60_000
+  # Deterministic eval (and checkpoint) cadence in env steps (rounded to whole epochs).
+  eval_every_env_steps: int = 10_240
 
   def __post_init__(self):
     if self.max_alpha is not None and not self.max_alpha > 0:
@@ -64,6 +71,11 @@ class SACConfig:
   def prefill_steps(self, num_envs: int) -> int:
     """Control steps every env takes before training."""
     return math.ceil(self.prefill_env_steps / num_envs)
+
+  def epochs_for(self, env_steps: int, num_envs: int) -> int:
+    """Whole epochs (at least one) closest to `env_steps` at `num_envs`."""
+    per_epoch = self.rollout_steps(num_envs) * num_envs
+    return max(1, round(env_steps / per_epoch))
 
   def updates_per_chunk(self) -> int:
     return math.ceil(self.updates_per_epoch / self.num_chunks)
@@ -92,7 +104,8 @@ def paper() -> SACConfig:
     updates_per_epoch=1000,
     num_chunks=1,
     prefill_env_steps=30_000,
-    entropy_schedule_epochs=200,
+    entropy_schedule_env_steps=630_000,  # MAPLE: 30k prefill + 200 epochs of 3000
+    eval_every_env_steps=3000,  # MAPLE evaluates every epoch
   )
 
 

@@ -36,20 +36,20 @@ def alphas(log_alpha: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
 
 
 def entropy_targets(
-  epoch: jax.Array,
+  env_steps: jax.Array,
   *,
   num_primitives: int,
   param_size: int,
-  schedule_epochs: int,
+  schedule_env_steps: int,
   factor_s: float = 0.5,
   init_factor_s: float = 0.97,
   target_p: float | None = None,
   init_target_p: float = 0.0,
 ) -> tuple[jax.Array, jax.Array]:
-  """MAPLE's schedule: (factor * log K, -P), with (0.97 log K, 0) for the first epochs."""
+  """MAPLE's schedule: (factor * log K, -P), with (0.97 log K, 0) for the first env steps."""
   log_k = jnp.log(float(num_primitives))
   later_p = -float(param_size) if target_p is None else float(target_p)
-  early = epoch < schedule_epochs
+  early = env_steps < schedule_env_steps
   return (
     jnp.where(early, init_factor_s * log_k, factor_s * log_k),
     jnp.where(early, init_target_p, later_p),

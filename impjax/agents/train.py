@@ -156,7 +156,10 @@ def make_sgd_step(
   config: SACConfig,
   axis_name: str | None = AXIS,
 ) -> Callable[[LearnerState, Transition, jax.Array, jax.Array], tuple[LearnerState, Metrics]]:
-  """`sgd_step(learner, transitions, key, epoch) -> (learner, metrics)`.
+  """`sgd_step(learner, transitions, key, env_steps) -> (learner, metrics)`.
+
+  `env_steps` (env steps since the start of training, prefill included) drives the entropy
+  target schedule.
 
   `transitions` is this device's share of the global batch and `key` is the same on every
   device: row i of device d uses `fold_in(key, d * local_batch + i)`, so a split batch sees
@@ -175,7 +178,7 @@ def make_sgd_step(
     return optax.apply_updates(params, updates), opt_state
 
   def sgd_step(
-    learner: LearnerState, transitions: Transition, key: jax.Array, epoch: jax.Array
+    learner: LearnerState, transitions: Transition, key: jax.Array, env_steps: jax.Array
   ) -> tuple[LearnerState, Metrics]:
     batch = transitions.reward.shape[0]
     offset = 0 if axis_name is None else jax.lax.axis_index(axis_name) * batch
@@ -200,10 +203,10 @@ def make_sgd_step(
       critic_keys,
     )
     target_s, target_p = losses_lib.entropy_targets(
-      epoch,
+      env_steps,
       num_primitives=networks.num_primitives,
       param_size=networks.param_size,
-      schedule_epochs=config.entropy_schedule_epochs,
+      schedule_env_steps=config.entropy_schedule_env_steps,
       factor_s=config.target_entropy_factor_s,
       init_factor_s=config.init_target_entropy_factor_s,
       target_p=config.target_entropy_p,
@@ -319,9 +322,9 @@ def train(
   num_env_steps: int | None = None,
   progress_fn: Callable[[int, Metrics], None] | None = None,
   eval_fn: Callable[[AgentParams, int], Mapping[str, float]] | None = None,
-  eval_every: int = 10,
+  eval_every: int | None = None,
   checkpoint_fn: Callable[[int, int, AgentParams], None] | None = None,
-  checkpoint_every: int = 10,
+  checkpoint_every: int | None = None,
   restore_params: AgentParams | None = None,
   state_checkpoint_fn: Callable[[int, int, Any], None] | None = None,
   restore_state_fn: Callable[[Any], tuple[Any, int]] | None = None,
@@ -339,6 +342,7 @@ def train(
   included). `progress_fn(env_steps, metrics)` runs after every epoch; `eval_fn(params, epoch)`
   every `eval_every` epochs and after the last (its dict is merged into the metrics);
   `checkpoint_fn(epoch, env_steps, params)` every `checkpoint_every` epochs and at the end.
+  Both default to `config.eval_every_env_steps` in whole epochs.
   A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
   `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
 
@@ -405,6 +409,10 @@ def train(
   prefill_env_steps = prefill_steps * num_envs
   if num_epochs is None:
     num_epochs = max(0, math.ceil((num_env_steps - prefill_env_steps) / env_steps_per_epoch))
+  if eval_every is None:
+    eval_every = config.epochs_for(config.eval_every_env_steps, num_envs)
+  if checkpoint_every is None:
+    checkpoint_every = eval_every
 
   replicas, seeds, rep_info = _replica_setup(env, seed, replica_info, replica_seeds)
   replicated = replicas is not None
@@ -456,7 +464,9 @@ def train(
   def update_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
     key, key_sample, key_sgd = jax.random.split(ts.key, 3)
     rows = replay.sample(ts.replay, device_key(key_sample), local_batch)
-    learner, metrics = sgd_step(ts.learner, unflatten(rows), key_sgd, ts.epoch)
+    # Env steps at the start of this epoch: the entropy schedule is defined in env steps.
+    env_steps_now = prefill_env_steps + ts.epoch * env_steps_per_epoch
+    learner, metrics = sgd_step(ts.learner, unflatten(rows), key_sgd, env_steps_now)
     return ts.replace(learner=learner, key=key), metrics
 
   def sum_stats(stats: Metrics) -> Metrics:
