@@ -69,8 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--env-steps", type=int, default=500_000, help="low-level steps per seed, prefill included"
   )
-  p.add_argument("--eval-every", type=int, default=None,
-    help="epochs between curve points (default: the preset's eval_every_env_steps)")
+  p.add_argument(
+    "--eval-every",
+    type=int,
+    default=None,
+    help="epochs between curve points (default: the preset's eval_every_env_steps)",
+  )
   p.add_argument("--curve-episodes", type=int, default=20, help="episodes per curve point")
   p.add_argument("--success-episodes", type=int, default=20, help="final success episodes")
   p.add_argument("--force-episodes", type=int, default=500, help="final force/sketch episodes")

@@ -72,7 +72,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     help="low-level control steps per grid point, prefill included",
   )
   p.add_argument("--seed", type=int, default=0, help="the seed of every grid point")
-  p.add_argument("--eval-every", type=int, default=None, help="epochs between evals (default: the preset's eval_every_env_steps)")
+  p.add_argument(
+    "--eval-every",
+    type=int,
+    default=None,
+    help="epochs between evals (default: the preset's eval_every_env_steps)",
+  )
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval and grid point")
   p.add_argument("--out", default=None, help="run folder (default runs/sweep-TASK-METHOD-sSEED)")
   p.add_argument(
