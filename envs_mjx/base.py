@@ -326,6 +326,7 @@ class PandaPrimitiveEnv:
       affordance=jnp.ones(()),
       energy=jnp.zeros(()),
       prim_max_force=jnp.zeros(()),
+      prim_sampled_force=jnp.zeros(()),
       last_reward=jnp.zeros(()),
       beta=jnp.asarray(cfg.controller.beta, jnp.float32),
       gamma=jnp.asarray(cfg.controller.gamma, jnp.float32),
@@ -440,6 +441,7 @@ class PandaPrimitiveEnv:
     info["setpoint"] = jnp.where(latch, pos, info["setpoint"])
     info["setpoint_yaw"] = jnp.where(latch, yaw, info["setpoint_yaw"])
     info["prim_max_force"] = jnp.where(latch, 0.0, info["prim_max_force"])
+    info["prim_sampled_force"] = jnp.where(latch, 0.0, info["prim_sampled_force"])
     metrics = dict(state.metrics)
     metrics["clipped_params"] = metrics["clipped_params"] + jnp.where(latch, clipped, 0.0)
     metrics["num_primitives"] = metrics["num_primitives"] + latch
@@ -501,6 +503,10 @@ class PandaPrimitiveEnv:
     info["gripper_ctrl"] = grip
     info["energy"] = energy
     info["prim_max_force"] = jnp.maximum(info["prim_max_force"], fmax)
+    # Rewards see the force once per control step (MAPLE's sensor, sampled on the policy
+    # step); the max_contact_force metric keeps the substep maximum.
+    sampled = jnp.where(stable, self.interaction_force(new_data), 0.0)
+    info["prim_sampled_force"] = jnp.maximum(info["prim_sampled_force"], sampled)
 
     # Adaptive stiffness from this control step's feedback error and consumed energy.
     pos2, rot2 = self.ee_pose(new_data)

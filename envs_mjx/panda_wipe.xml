@@ -13,8 +13,8 @@ fingers: no finger joints or actuators, so the env's gripper is a no-op (MAPLE's
       <joint armature="0.1" damping="0.5" frictionloss="0"/>
       <geom contype="0" conaffinity="0" group="1" density="0" rgba="0.95 0.95 0.95 1"/>
       <default class="tool">
-        <!-- Low friction: the table's (randomised) friction wins MuJoCo's max rule. -->
-        <geom contype="1" conaffinity="1" condim="3" friction="0.3 0.005 0.0001" group="1"
+        <!-- MAPLE's tool friction (0.001): the table's (randomised) friction wins MuJoCo's max rule. -->
+        <geom contype="1" conaffinity="1" condim="3" friction="0.001 0.005 0.0001" group="1"
               solref="0.04 1" solimp="0.5 0.95 0.004" priority="0" rgba="0.2 0.4 0.8 1"/>
       </default>
     </default>

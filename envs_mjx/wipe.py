@@ -34,6 +34,9 @@ STAIN_CENTER = (-0.10, 0.0)  # MAPLE's table centre relative to the robot base, 
 PATH_STEP = 0.005  # m between markers (robosuite)
 CONTACT_DIST = 1e-3  # m: tool-table contact (MuJoCo's contact distance, < 0 when penetrating)
 FORCE_LIMIT = 60.0  # N: MAPLE's per-primitive force penalty threshold
+# MAPLE's Wipe table is slippery: friction (0.03, 0.005, 1e-4), the tool's 0.001 (robosuite
+# DEFAULT_WIPE_CONFIG); MuJoCo takes the larger, so the table's randomised value rules.
+TABLE_FRICTION = (0.02, 0.04)  # around MAPLE's 0.03
 AFF_TAU = (0.15, 0.25, 0.03)
 
 
@@ -41,6 +44,7 @@ def default_config() -> TaskConfig:
   return TaskConfig(
     skills=("atomic", "reach", "push"),
     horizon=300,
+    table_friction=TABLE_FRICTION,
     # MAPLE's Wipe bounds [[-.10,-.30,.75],[.20,.30,1.00]] (push z .80-.85) relative to its base,
     # moved to this scene's base; push z down to 0.75 so it can press on a lowered table.
     primitives=PrimitiveConfig(
@@ -160,8 +164,10 @@ class WipeEnv(PandaPrimitiveEnv):
     )
     shaped = frac + 0.05 * (1.0 - jnp.tanh(5.0 * gap)) + 0.05 * contact
     shaped = jnp.where(success > 0, 1.5, shaped)
-    # MAPLE's force term on the maximum force since the primitive started.
-    f = info["prim_max_force"]
+    # MAPLE's force term on the maximum since the primitive started of the force sampled once
+    # per control step, as robosuite's sensor is (not the substep maximum: touch-down spikes
+    # between samples would cost a pressed stroke as much as the whole wipe reward).
+    f = info["prim_sampled_force"]
     force_term = jnp.where(
       f > FORCE_LIMIT, -0.01 * f, jnp.where((f > 0.5) & (contact > 0), 0.001 * f, 0.0)
     )

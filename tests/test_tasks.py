@@ -292,3 +292,34 @@ def test_cleanup_objects_start_apart_and_off_the_targets():
   )
   assert np.all(S._np(jax.vmap(env.in_bin)(d, h.initial.info)) == 0)
   assert np.all(S._np(jax.vmap(env.jello_to_target)(d)) > cleanup_task.TARGET_RADIUS)
+
+
+def test_wipe_table_is_slippery_as_maples():
+  """MAPLE's Wipe friction: table ~0.03 (randomised low), tool 0.001; MuJoCo takes the max."""
+  h = harness("wipe")
+  friction = S._np(h.initial.info["table_friction"])
+  lo, hi = wipe_task.TABLE_FRICTION
+  assert np.all((friction >= lo) & (friction <= hi)) and hi <= 0.05
+  assert friction.std() > 0  # still randomised per env
+  assert h.env.mj_model.geom("wipe_tool").friction[0] <= 0.001
+  # The other tasks keep the generic range.
+  assert envs_mjx.default_config("lift").table_friction[0] >= 0.5
+
+
+def test_wipe_force_term_uses_the_per_control_step_sample():
+  """A substep spike above the limit that the control-step sample does not see costs nothing."""
+  h = harness("wipe")
+  env = h.env
+  one = jax.tree.map(lambda x: x[0], h.initial)
+  reward = jax.jit(lambda d, i: env._task_reward(d, i)[0])
+
+  def with_forces(substep_max, sampled):
+    info = {**one.info, "prim_max_force": np.float32(substep_max)}
+    info["prim_sampled_force"] = np.float32(sampled)
+    return float(reward(one.data, info))
+
+  calm = with_forces(10.0, 10.0)
+  assert with_forces(100.0, 10.0) == pytest.approx(calm)
+  # The sampled force above the limit is penalised: -0.01 F (normalised by 1.5).
+  assert with_forces(100.0, 100.0) == pytest.approx(calm - 0.01 * 100.0 / 1.5, abs=1e-5)
+
