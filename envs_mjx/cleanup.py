@@ -5,10 +5,11 @@ of the target AND the can is in the box (|dx| < 0.10, |dy| < 0.15 from the box c
 centre less than 0.05 m above the table, as MAPLE's ``in_bin``). The "table corner" target is
 MAPLE's table centre + (-0.15, 0.15): the real corners of this 0.8 m table are out of reach.
 
-Shaping (MAPLE's Cleanup, normalised to [0, 1] by its maximum 2): ``pnp + push`` with
-``pnp = 1`` when the can is in the box, else the best of the staged terms reach
+Shaping (MAPLE's Cleanup, not normalised: up to 2, x5 = 10 a step as MAPLE's): ``pnp + push``
+with ``pnp = 1`` when the can is in the box, else the best of the staged terms reach
 ``0.1 (1 - tanh(10 d))``, grasp 0.35, lift ``0.35 + 0.15 (1 - tanh(15 gap to table + 0.15))``
-and hover ``0.5 + 0.2 (1 - tanh(10 d_xy to the box))`` (lifted); ``push = 1 - tanh(5 d_xy)``.
+and hover ``0.5 + 0.2 (1 - tanh(10 d_xy to the box))`` (whenever grasped);
+``push = 1 - tanh(5 d_xy)`` (``cleanup_reward``).
 Objects per reset: xy uniform in front of the robot with at least ``MIN_SEPARATION`` between them
 (MAPLE: x in [0, 0.16] relative to the table; shifted to [0, 0.12] here so a push from behind
 stays inside the action bounds), yaw uniform.
@@ -50,6 +51,33 @@ def default_config() -> TaskConfig:
 
 def _yaw_quat(yaw: jax.Array) -> jax.Array:
   return jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+
+
+def cleanup_reward(
+  *,
+  ee: jax.Array,
+  can: jax.Array,
+  table_z: jax.Array,
+  grasped: jax.Array,
+  in_bin: jax.Array,
+  d_bin: jax.Array,
+  d_push: jax.Array,
+) -> jax.Array:
+  """MAPLE's Cleanup reward before the x5 scale: pick-and-place + push, in [0, 2].
+
+  Pick-and-place is 1 in the bin, else the largest staged term: reach 0.1 (1 - tanh(10 d)),
+  grasp 0.35, lift 0.35 + 0.15 (1 - tanh(15 z_gap)) and hover 0.5 + 0.2 (1 - tanh(10 d_bin)),
+  the last two whenever the can is grasped (robosuite's maple Cleanup: no lift gate on hover).
+  Push is 1 - tanh(5 d) of the jello box to its target. Not halved: as MAPLE, up to 10 a step.
+  """
+  r_reach = 0.1 * (1.0 - jnp.tanh(10.0 * jnp.linalg.norm(ee - can)))
+  r_grasp = 0.35 * grasped
+  lift_gap = jnp.maximum(table_z + 0.15 - can[2], 0.0)
+  r_lift = grasped * (0.35 + 0.15 * (1.0 - jnp.tanh(15.0 * lift_gap)))
+  r_hover = grasped * (0.5 + 0.2 * (1.0 - jnp.tanh(10.0 * d_bin)))
+  pnp = jnp.where(in_bin > 0, 1.0, jnp.max(jnp.stack([r_reach, r_grasp, r_lift, r_hover])))
+  push = 1.0 - jnp.tanh(5.0 * d_push)
+  return pnp + push
 
 
 class CleanupEnv(PandaPrimitiveEnv):
@@ -134,21 +162,18 @@ class CleanupEnv(PandaPrimitiveEnv):
   def _task_reward(self, data, info):
     ee, _ = self.ee_pose(data)
     can = self.can_pos(data)
-    table_z = info["table_z"]
-    grasped = self.grasped(data)
-    in_bin = self.in_bin(data, info)
-    d_bin = jnp.linalg.norm(can[:2] - jnp.asarray(BIN_XY))
-    lifted = (can[2] > table_z + 0.10).astype(jnp.float32)
-    r_reach = 0.1 * (1.0 - jnp.tanh(10.0 * jnp.linalg.norm(ee - can)))
-    r_grasp = 0.35 * grasped
-    lift_gap = jnp.maximum(table_z + 0.15 - can[2], 0.0)
-    r_lift = grasped * (0.35 + 0.15 * (1.0 - jnp.tanh(15.0 * lift_gap)))
-    r_hover = grasped * lifted * (0.5 + 0.2 * (1.0 - jnp.tanh(10.0 * d_bin)))
-    pnp = jnp.where(in_bin > 0, 1.0, jnp.max(jnp.stack([r_reach, r_grasp, r_lift, r_hover])))
-    d_push = self.jello_to_target(data)
-    push = 1.0 - jnp.tanh(5.0 * d_push)
+    in_bin, d_push = self.in_bin(data, info), self.jello_to_target(data)
+    reward = cleanup_reward(
+      ee=ee,
+      can=can,
+      table_z=info["table_z"],
+      grasped=self.grasped(data),
+      in_bin=in_bin,
+      d_bin=jnp.linalg.norm(can[:2] - jnp.asarray(BIN_XY)),
+      d_push=d_push,
+    )
     success = ((in_bin > 0) & (d_push <= TARGET_RADIUS)).astype(jnp.float32)
-    return (pnp + push) / 2.0, success, {}
+    return reward, success, {}
 
   def keypoints(self, data, info):
     # MAPLE Cleanup: grasp at the can (tau 0.03), push at the jello box (tau [.12, .12, .04]),

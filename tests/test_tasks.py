@@ -323,3 +323,21 @@ def test_wipe_force_term_uses_the_per_control_step_sample():
   # The sampled force above the limit is penalised: -0.01 F (normalised by 1.5).
   assert with_forces(100.0, 100.0) == pytest.approx(calm - 0.01 * 100.0 / 1.5, abs=1e-5)
 
+
+def test_cleanup_reward_is_maples():
+  """Hand-computed MAPLE Cleanup terms: hover pays whenever grasped, and nothing is halved."""
+  tz = 0.8
+  common = dict(table_z=tz, in_bin=0.0, d_push=0.2)
+  push = 1.0 - np.tanh(5.0 * 0.2)
+  # Grasped on the table right by the bin: hover 0.5 + 0.2 beats lift 0.35 + 0.15 (...).
+  can = np.array([0.0, 0.0, tz + 0.02])
+  r = cleanup_task.cleanup_reward(ee=can, can=can, grasped=1.0, d_bin=0.0, **common)
+  np.testing.assert_allclose(r, 0.7 + push, rtol=1e-6)
+  # Not grasped: reach only, 0.1 at zero distance.
+  r = cleanup_task.cleanup_reward(ee=can, can=can, grasped=0.0, d_bin=0.0, **common)
+  np.testing.assert_allclose(r, 0.1 + push, rtol=1e-6)
+  # In the bin with the box on target: 2, i.e. 10 a step after the x5 scale.
+  r = cleanup_task.cleanup_reward(
+    ee=can, can=can, grasped=0.0, d_bin=0.0, table_z=tz, in_bin=1.0, d_push=0.0
+  )
+  np.testing.assert_allclose(r, 2.0, rtol=1e-6)
