@@ -1,8 +1,11 @@
 """Lift: one cube on the table; success when it is lifted 0.20 m (the paper's appendix).
 
-Shaping as MAPLE's Lift (reach + grasp terms) plus a lift term, because the paper's success
-height (0.20 m) is five times MAPLE's (0.04 m): ``(1 - tanh(10 d)) + 0.25 grasped
-+ 0.75 grasped * clip(lift / 0.20)``, 2.25 on success, normalised to [0, 1].
+Shaping as MAPLE's Lift (reach + grasp terms) plus a small lift term, because the paper's
+success height (0.20 m) is five times MAPLE's (0.04 m): ``(1 - tanh(10 d)) + 0.25 grasped
++ 0.25 grasped * clip(lift / 0.20)`` (at most 1.5), ``SUCCESS_VALUE`` = 2.75 on success,
+normalised by it. After the x5 reward scale success pays 5 a call and the best shaped
+non-success state 2.73: +2.27 a call, as MAPLE's +2.2 (its 1.25 of 2.25); a lift term as large as
+the grasp one (0.75, before) left success only +0.56 above holding the cube just below 0.20 m.
 """
 
 from __future__ import annotations
@@ -17,6 +20,20 @@ from impjax.primitives import PrimitiveConfig
 
 CUBE_HALF = 0.02
 LIFT_SUCCESS = 0.20
+LIFT_WEIGHT = 0.25  # shaping for height while grasped, below the success height
+SUCCESS_VALUE = 2.75  # the reward on success before normalisation (shaped terms <= 1.5)
+
+
+def lift_reward(distance: jax.Array, grasped: jax.Array, lift: jax.Array) -> jax.Array:
+  """Lift's reward in [0, 1] from the EE-cube distance, the grasp flag and the lift (m)."""
+  success = lift >= LIFT_SUCCESS
+  shaped = (
+    1.0
+    - jnp.tanh(10.0 * distance)
+    + 0.25 * grasped
+    + LIFT_WEIGHT * grasped * jnp.clip(lift / LIFT_SUCCESS, 0.0, 1.0)
+  )
+  return jnp.where(success, SUCCESS_VALUE, shaped) / SUCCESS_VALUE
 
 
 def default_config() -> TaskConfig:
@@ -70,15 +87,8 @@ class LiftEnv(PandaPrimitiveEnv):
     cube = self.cube_pos(data)
     ee, _ = self.ee_pose(data)
     lift = cube[2] - (info["table_z"] + CUBE_HALF)
-    grasped = self.grasped(data)
     success = (lift >= LIFT_SUCCESS).astype(jnp.float32)
-    shaped = (
-      1.0
-      - jnp.tanh(10.0 * jnp.linalg.norm(ee - cube))
-      + 0.25 * grasped
-      + 0.75 * grasped * jnp.clip(lift / LIFT_SUCCESS, 0.0, 1.0)
-    )
-    reward = jnp.where(success > 0, 2.25, shaped) / 2.25
+    reward = lift_reward(jnp.linalg.norm(ee - cube), self.grasped(data), lift)
     return reward, success, {}
 
   def keypoints(self, data, info):
@@ -97,4 +107,4 @@ def make(config: TaskConfig) -> LiftEnv:
   return LiftEnv(config)
 
 
-__all__ = ["LiftEnv", "default_config", "make"]
+__all__ = ["LiftEnv", "default_config", "lift_reward", "make"]

@@ -108,3 +108,23 @@ def test_compliant_push_into_table_gives_lower_force():
     forces[kz] = np.asarray(state.metrics["max_contact_force"])
   assert np.all(forces[300.0] > 0.0), "the stiff push never touched the table"
   assert np.all(forces[30.0] < forces[300.0]), forces
+
+
+def test_lift_success_pays_clearly_more_per_call_than_any_shaped_state():
+  """Per call (x5 reward scale) success must beat the best non-success state by MAPLE's ~2.2."""
+  from envs_mjx import lift as lift_task
+
+  scale = envs_mjx.default_config("lift").reward_scale
+  lifts = np.linspace(0.0, lift_task.LIFT_SUCCESS - 1e-4, 200)
+  best_shaped = max(
+    float(lift_task.lift_reward(d, g, h)) * scale
+    for d in (0.0, 0.01)
+    for g in (0.0, 1.0)
+    for h in lifts
+  )
+  success = float(lift_task.lift_reward(0.0, 1.0, lift_task.LIFT_SUCCESS)) * scale
+  assert success == pytest.approx(scale)
+  assert success - best_shaped >= 2.2
+  # Height still shapes while grasped below the success height.
+  assert float(lift_task.lift_reward(0.0, 1.0, 0.15)) > float(lift_task.lift_reward(0.0, 1.0, 0.0))
+
