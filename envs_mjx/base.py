@@ -65,7 +65,7 @@ class TaskConfig:
   aff_penalty: float = 15.0  # MAPLE's aff_penalty_fac
   aff_scale: float = 10.0  # lambda
   stiffness_aff_scale: float = 1.0  # lambda_K
-  coupling_weight: float = 0.5  # w
+  coupling_weight: float = affordance.COUPLING_WEIGHT  # w: compliance bonus a_pos (1 + w a_K)
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.

@@ -1,10 +1,10 @@
 """The paper's affordance-coupling heatmap (fig. "Heatmap visualization of affordance coupling").
 
-Coupled affordance ``a = a_pos (1 - w + w a_K)`` (SPEC "Affordances") over the distance from
-the reach point to a keypoint (0-0.3 m, along ``direction``) and the normalised stiffness
-``k_hat`` in [0, 1] (every axis at ``K = K_min + k_hat (K_max - K_min)``), computed with
+Coupled affordance ``a = a_pos (1 + w a_K)`` (SPEC "Affordances", ``impjax.affordance``) over
+the distance from the reach point to a keypoint (0-0.3 m, along ``direction``) and the normalised
+stiffness ``k_hat`` in [0, 1] (every axis at ``K = K_min + k_hat (K_max - K_min)``), computed with
 :mod:`impjax.affordance` under ``jax.vmap``. Far from the keypoint the position term rules
-whatever the stiffness; inside the box (distance <= tau) compliance earns the last ``w``.
+whatever the stiffness; inside the box (distance <= tau) compliance earns a bonus of up to ``w``.
 
 ``python -m experiments.affordance_heatmap --out FILE.png``
 """
@@ -28,7 +28,7 @@ def coupling_grid(
   tau: float = 0.06,
   pos_scale: float = 10.0,
   stiff_scale: float = 1.0,
-  weight: float = 0.5,
+  weight: float = affordance.COUPLING_WEIGHT,
   k_min: float = 10.0,
   k_max: float = 300.0,
   direction: tuple[float, float, float] = (1.0, 0.0, 0.0),
@@ -36,7 +36,7 @@ def coupling_grid(
   """``(distance (num,), k_hat (num,), affordance (num_k_hat, num_distance))``.
 
   ``tau`` is MAPLE's base box half-width (``aff_threshold = 0.06``) and ``pos_scale`` its tanh
-  scale (10); ``stiff_scale``, ``weight`` are the SPEC's ``lambda_K = 1``, ``w = 0.5``. The
+  scale (10); ``stiff_scale``, ``weight`` are the SPEC's ``lambda_K = 1``, ``w = 0.1``. The
   distance runs along ``direction`` (unit vector): the L1 box excess differs by direction.
   """
   dist = jnp.linspace(0.0, max_distance, num)
@@ -74,14 +74,14 @@ def plot_coupling_heatmap(out_path: str | pathlib.Path, **grid_kwargs) -> pathli
     extent=(dist[0], dist[-1], k_hat[0], k_hat[-1]),
     cmap="viridis",
     vmin=0.0,
-    vmax=1.0,
+    vmax=float(grid.max()),
   )
   tau = grid_kwargs.get("tau", 0.06)
   ax.axvline(tau, color="w", lw=1, ls="--", label=rf"box half-width $\tau$ = {tau:g} m")
   ax.legend(loc="upper right", fontsize=8)
   ax.set_xlabel("distance to keypoint (m)")
   ax.set_ylabel(r"normalised stiffness $\hat k$")
-  ax.set_title("coupled affordance $a_{pos}(1 - w + w\\,a_K)$")
+  ax.set_title("coupled affordance $a_{pos}(1 + w\\,a_K)$")
   fig.colorbar(im, ax=ax, label="affordance")
   fig.tight_layout()
   fig.savefig(out_path, dpi=120)
@@ -95,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
   )
   parser.add_argument("--out", required=True, type=pathlib.Path, help="PNG path")
   parser.add_argument("--tau", type=float, default=0.06, help="box half-width (m)")
-  parser.add_argument("--weight", type=float, default=0.5, help="coupling weight w")
+  parser.add_argument(
+    "--weight", type=float, default=affordance.COUPLING_WEIGHT, help="coupling weight w"
+  )
   parser.add_argument("--max-distance", type=float, default=0.3, help="m")
   args = parser.parse_args(argv)
   path = plot_coupling_heatmap(

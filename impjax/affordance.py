@@ -41,10 +41,21 @@ def stiffness_affordance(
   return 1.0 - jnp.tanh(scale * normalized_stiffness(stiffness, k_min, k_max))
 
 
-def coupled_affordance(a_pos: jax.Array, a_stiff: jax.Array, weight: float = 0.5) -> jax.Array:
-  """``a_pos * (1 - w + w * a_K)``: position rules far from keypoints; near one, compliance
-  earns the remaining ``w``."""
-  return a_pos * (1.0 - weight + weight * a_stiff)
+COUPLING_WEIGHT = 0.1
+
+
+def coupled_affordance(
+  a_pos: jax.Array, a_stiff: jax.Array, weight: float = COUPLING_WEIGHT
+) -> jax.Array:
+  """``a_pos * (1 + w * a_K)``: a compliance bonus on top of MAPLE's position affordance.
+
+  SPEC's requirements: far from every keypoint (a_pos -> 0) the position term rules; a
+  correctly placed primitive (a_pos = 1) is never worse off than under MAPLE (a >= a_pos at any
+  stiffness, so the penalty ``15 (1 - a)`` is at most MAPLE's, and <= 0 inside the box); inside
+  the box lower stiffness scores higher (up to ``15 w`` a call, 1.5 at w = 0.1); one default
+  for every task. The earlier ``a_pos (1 - w + w a_K)`` taxed perfect placement 3.4-5.7 a call.
+  """
+  return a_pos * (1.0 + weight * a_stiff)
 
 
 def affordance_penalty(affordance: jax.Array, factor: float = 15.0) -> jax.Array:

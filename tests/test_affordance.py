@@ -59,12 +59,29 @@ def test_stiffness_affordance():
 
 
 def test_coupling_formula():
-  c = lambda p, k, w=0.5: float(affordance.coupled_affordance(jnp.float32(p), jnp.float32(k), w))
-  assert c(1.0, 1.0) == pytest.approx(1.0)
-  assert c(1.0, 0.0) == pytest.approx(0.5)  # near a keypoint but stiff: loses w
-  assert c(0.5, 0.0) == pytest.approx(0.25)
+  c = lambda p, k, w=0.1: float(affordance.coupled_affordance(jnp.float32(p), jnp.float32(k), w))
+  assert affordance.COUPLING_WEIGHT == 0.1
+  assert c(1.0, 1.0) == pytest.approx(1.1)  # placed and compliant: a bonus of w
+  assert c(1.0, 0.0) == pytest.approx(1.0)  # placed but stiff: exactly MAPLE's
+  assert c(0.5, 0.0) == pytest.approx(0.5)
   assert c(0.0, 1.0) == 0.0  # far away: compliance earns nothing
-  assert c(0.8, 0.3, w=0.2) == pytest.approx(0.8 * (0.8 + 0.2 * 0.3))
+  assert c(0.8, 0.3, w=0.2) == pytest.approx(0.8 * (1.0 + 0.2 * 0.3))
+
+
+def test_coupling_meets_the_spec_requirements():
+  """(a) position rules far away, (b) placement never worse off than MAPLE, (c) compliance
+  scores higher inside the box, at the default weight, over a grid of a_pos and stiffness."""
+  a_pos = jnp.linspace(0.0, 1.0, 21)[:, None]
+  k = jnp.linspace(K_MIN, K_MAX, 11)
+  a_k = jax.vmap(lambda s: affordance.stiffness_affordance(jnp.full((4,), s), K_MIN, K_MAX))(k)
+  a = affordance.coupled_affordance(a_pos, a_k[None, :])
+  penalty = affordance.affordance_penalty(a)
+  maple = affordance.affordance_penalty(a_pos)
+  assert np.all(penalty >= maple - 1e-6)  # (b): never below MAPLE's reward
+  assert np.all(np.asarray(penalty[-1]) >= 0.0)  # inside the box: no penalty at any K
+  assert np.all(np.diff(np.asarray(a[-1])) < 0)  # (c): stiffer scores lower in the box
+  # (a): with the position affordance at 0.1, stiffness moves the penalty by < 0.2 of 15.
+  assert float(penalty[2].max() - penalty[2].min()) < 0.2
 
 
 def test_penalty():
@@ -87,19 +104,19 @@ def test_batched_under_vmap():
   want_k = [1.0, 1 - math.tanh(1.0), 1 - math.tanh(0.5)]
   np.testing.assert_allclose(a_pos, want_pos, atol=1e-6)
   np.testing.assert_allclose(a_k, want_k, atol=1e-6)
-  want = [p * (0.5 + 0.5 * k) for p, k in zip(want_pos, want_k)]
+  want = [p * (1.0 + 0.1 * k) for p, k in zip(want_pos, want_k)]
   np.testing.assert_allclose(a, want, atol=1e-6)
 
 
 def test_heatmap_grid_values():
   dist, k_hat, grid = affordance_heatmap.coupling_grid(num=31, tau=0.06)
   assert grid.shape == (31, 31) and dist[-1] == pytest.approx(0.3) and k_hat[-1] == 1.0
-  assert grid[0, 0] == pytest.approx(1.0)  # at the keypoint, fully compliant
-  assert grid[-1, 0] == pytest.approx(0.5 + 0.5 * (1 - math.tanh(1.0)), abs=1e-6)
-  # Far edge, distance 0.3: a_pos = 1 - tanh(10 * 0.24); stiffness scales the other half.
+  assert grid[0, 0] == pytest.approx(1.1)  # at the keypoint, fully compliant
+  assert grid[-1, 0] == pytest.approx(1.0 + 0.1 * (1 - math.tanh(1.0)), abs=1e-6)
+  # Far edge, distance 0.3: a_pos = 1 - tanh(10 * 0.24); stiffness adds at most 10 % of it.
   a_far = 1 - math.tanh(2.4)
-  assert grid[0, -1] == pytest.approx(a_far, abs=1e-6)
-  assert grid[-1, -1] == pytest.approx(a_far * (0.5 + 0.5 * (1 - math.tanh(1.0))), abs=1e-6)
+  assert grid[0, -1] == pytest.approx(a_far * 1.1, abs=1e-6)
+  assert grid[-1, -1] == pytest.approx(a_far * (1.0 + 0.1 * (1 - math.tanh(1.0))), abs=1e-6)
   assert np.all(np.diff(grid, axis=0) <= 1e-7)  # stiffer never scores higher
 
 
