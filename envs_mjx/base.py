@@ -359,7 +359,8 @@ class PandaPrimitiveEnv:
         jnp.atleast_1d(info["gripper_closed"]),
         k_hat,
         jnp.atleast_1d(info["table_z"]),
-        jnp.atleast_1d(info["steps"] / self.config.horizon),
+        # No time input: training bootstraps through episode ends (MAPLE), so a time feature
+        # would ask the critic for values at times it never sees as decision states.
       ]
     )
     return jnp.concatenate([robot, self._task_obs(data, info)]).astype(jnp.float32)

@@ -128,3 +128,12 @@ def test_lift_success_pays_clearly_more_per_call_than_any_shaped_state():
   # Height still shapes while grasped below the success height.
   assert float(lift_task.lift_reward(0.0, 1.0, 0.15)) > float(lift_task.lift_reward(0.0, 1.0, 0.0))
 
+
+def test_observation_has_no_time_input(lift):
+  """Bootstrapping runs through episode ends, so the obs must not depend on the step count."""
+  env, reset, _ = lift
+  state = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(3), 2)))
+  obs = jax.jit(env._obs)
+  early = obs(state.data, state.info)
+  late = obs(state.data, {**state.info, "steps": jnp.int32(env.config.horizon - 1)})
+  np.testing.assert_array_equal(np.asarray(early), np.asarray(late))
