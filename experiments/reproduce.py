@@ -474,6 +474,7 @@ def final_evaluation(
   """
   import jax
 
+  from impjax import metrics as metrics_lib
   from impjax.agents import acting
   from impjax.agents import train as sac_train
 
@@ -509,7 +510,9 @@ def final_evaluation(
     stiffness.append(np.mean(np.asarray(f["mean_stiffness"], float), axis=0).tolist())
     force_success.append([bool(x) for x in ok])
     seqs = [[int(p) for p in row if p >= 0] for row in np.asarray(f["primitive_sequence"])]
-    sequences.append([seq for seq, good in zip(seqs, ok, strict=True) if good][:comp_runs])
+    # Sketches cut at each episode's first success, as MAPLE scores compositionality.
+    sketches = metrics_lib.success_sketches(f["primitive_sequence"], ok, f["calls_to_success"])
+    sequences.append(sketches[:comp_runs])
     if g == 0:
       order = [i for i in range(len(seqs)) if ok[i]] + [i for i in range(len(seqs)) if not ok[i]]
       samples = [[names[p] for p in seqs[i]] for i in order[:5]]

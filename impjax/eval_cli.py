@@ -57,11 +57,7 @@ def evaluate_run(
   out = jax.device_get(evaluator(params.policy, jax.random.PRNGKey(seed)))
   success = np.asarray(out["success"]) > 0.5
   forces = metrics.max_force_stats(out["max_contact_force"], success)
-  seqs = [
-    [int(p) for p in row if p >= 0]
-    for row, ok in zip(out["primitive_sequence"], success, strict=True)
-    if ok
-  ]
+  seqs = metrics.success_sketches(out["primitive_sequence"], success, out["calls_to_success"])
   atomic = [i for i, n in enumerate(env.primitive_names) if n == "atomic"]
   names = env.primitive_names
   result = {

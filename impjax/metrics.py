@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import warnings
 from collections.abc import Iterable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -77,6 +77,31 @@ def compositionality(
     return 1.0
   dists = [normalized_levenshtein(a, b, atomic_id) for a, b in itertools.combinations(seqs, 2)]
   return float(1.0 - np.mean(dists))
+
+
+def success_sketches(
+  primitive_sequence: Any, success: Any, calls_to_success: Any | None = None
+) -> list[list[int]]:
+  """The task sketches of the successful episodes, each cut at the episode's first success.
+
+  MAPLE truncates every primitive sequence at the first successful step before scoring
+  compositionality (``samplers/rollout_functions.py``): calls an agent makes after success
+  (e.g. atomic jitter while holding the cube up) are not part of its sketch. Rows of
+  ``primitive_sequence`` are -1 padded; ``calls_to_success`` is the evaluator's count (None:
+  whole episodes, for results recorded before it existed).
+  """
+  rows = np.asarray(primitive_sequence)
+  ok = np.asarray(success) > 0.5
+  cut = None if calls_to_success is None else np.asarray(calls_to_success)
+  out = []
+  for i, row in enumerate(rows):
+    if not ok[i]:
+      continue
+    seq = [int(p) for p in row if p >= 0]
+    if cut is not None and cut[i] > 0:
+      seq = seq[: int(cut[i])]
+    out.append(seq)
+  return out
 
 
 # --- Learning curves ----------------------------------------------------------------------------

@@ -82,6 +82,11 @@ def test_evaluator_first_episode():
   assert np.all(out["episode_length"] >= ENV.horizon)
   seq = out["primitive_sequence"]
   np.testing.assert_array_equal((seq >= 0).sum(1), out["primitive_calls"])
+  # The call count at the first success: positive exactly for successful episodes, within the
+  # episode's calls (the toy env succeeds on the call that hits, so it ends a call).
+  cut = out["calls_to_success"]
+  np.testing.assert_array_equal(cut > 0, out["success"] > 0.5)
+  assert np.all(cut <= out["primitive_calls"])
   summary = acting.summarize_eval(out)
   assert summary["eval/finished_fraction"] == 1.0
 

@@ -151,3 +151,15 @@ def test_first_reaching_success_target():
 def test_reaches_target_tolerates_rounding_not_nan():
   assert metrics.reaches_target(17 / 20, 0.85) and metrics.reaches_target(1.0, 1.0)
   assert not metrics.reaches_target(0.84, 0.85) and not metrics.reaches_target(np.nan, 0.0)
+
+
+def test_success_sketches_are_cut_at_the_first_success():
+  """MAPLE's truncation: calls after the first success are not part of the sketch."""
+  seq = np.array([[2, 1, 0, 0, 0, -1], [2, 1, -1, -1, -1, -1], [0, 0, 0, -1, -1, -1]])
+  success = np.array([1.0, 1.0, 0.0])
+  calls = np.array([2, 2, 0])
+  assert metrics.success_sketches(seq, success, calls) == [[2, 1], [2, 1]]
+  # grasp -> reach twice, then atomic jitter in one: the cut sketches agree perfectly.
+  assert metrics.compositionality(metrics.success_sketches(seq, success, calls), [0]) == 1.0
+  # Without the counts (old results) whole episodes are scored.
+  assert metrics.success_sketches(seq, success) == [[2, 1, 0, 0, 0], [2, 1]]

@@ -176,6 +176,7 @@ class _EvalCarry:
   length: jax.Array  # control steps
   calls: jax.Array  # primitive calls
   success: jax.Array
+  calls_to_success: jax.Array  # [N] primitive calls up to the first success (0: none yet)
   max_contact_force: jax.Array
   sequence: jax.Array  # [N, T] primitive ids, -1 padded
   stiffness_sum: jax.Array  # [N, A] summed over the episode's control steps (zeros if none)
@@ -197,7 +198,9 @@ def make_evaluator(
   longest primitive); `info` (optional `{key: value}`) is written into every env's info after
   reset (`set_info`, e.g. the adaptive gains). Returns `success`, `episode_return`,
   `episode_length`, `primitive_calls`, `max_contact_force`, `finished` (episode ended in the
-  window), `primitive_sequence` `[N, num_control_steps]` (-1 padded) and `mean_stiffness`
+  window), `primitive_sequence` `[N, num_control_steps]` (-1 padded), `calls_to_success` (the
+  calls made up to and including the one during which success was first reached; 0 if never:
+  MAPLE truncates sketches there, `metrics.success_sketches`) and `mean_stiffness`
   `[N, A]` (the env's `info["stiffness"]` averaged over the episode; zeros if it has none), all
   for the first episode. With `record_trace`, also per control step `stiffness_trace`
   `[N, T, A]` (after the step) and `primitive_trace` `[N, T]` (the running primitive's index
@@ -219,6 +222,7 @@ def make_evaluator(
       length=jnp.zeros((num_envs,), jnp.int32),
       calls=jnp.zeros((num_envs,), jnp.int32),
       success=jnp.zeros((num_envs,)),
+      calls_to_success=jnp.zeros((num_envs,), jnp.int32),
       max_contact_force=jnp.zeros((num_envs,)),
       sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
       stiffness_sum=jnp.zeros(
@@ -240,13 +244,16 @@ def make_evaluator(
       ns = batched(env, "control_step")(s, action)
       finished = ns.info["primitive_done"].astype(bool) & c.active
       done = finished & (ns.done > 0.5)
+      calls = c.calls + needs.astype(jnp.int32)
+      first_success = c.active & (ns.metrics["success"] > 0.5) & (c.success < 0.5)
       new = _EvalCarry(
         env_state=ns,
         active=c.active & ~done,
         episode_return=c.episode_return + jnp.where(finished, ns.reward, 0.0),
         length=c.length + c.active.astype(jnp.int32),
-        calls=c.calls + needs.astype(jnp.int32),
+        calls=calls,
         success=jnp.where(c.active, ns.metrics["success"], c.success),
+        calls_to_success=jnp.where(first_success, calls, c.calls_to_success),
         max_contact_force=jnp.where(c.active, ns.metrics["max_contact_force"], c.max_contact_force),
         sequence=sequence,
         stiffness_sum=c.stiffness_sum
@@ -278,6 +285,7 @@ def make_evaluator(
       "max_contact_force": carry.max_contact_force,
       "finished": ~carry.active,
       "primitive_sequence": carry.sequence,
+      "calls_to_success": carry.calls_to_success,
       "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
     }
 
