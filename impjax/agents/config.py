@@ -18,6 +18,7 @@ class SACConfig:
   # Networks.
   policy_hidden_layer_sizes: tuple[int, ...] = (256, 256)
   q_hidden_layer_sizes: tuple[int, ...] = (256, 256)
+  q_layer_norm: bool = False  # LayerNorm after each hidden layer of the critics
   # Optimisers (Adam everywhere; MAPLE's alpha lr is the policy lr).
   policy_learning_rate: float = 3e-4
   q_learning_rate: float = 3e-4

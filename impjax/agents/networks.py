@@ -50,6 +50,10 @@ class BatchedMLP(nn.Module):
   activation: ActivationFn = nn.relu
   final_init_scale: float | None = None  # uniform(+-scale) last layer (rlkit's `init_w`)
   per_head_input: bool = False
+  # LayerNorm (per head, learned scale and offset) after every hidden layer's affine map, as
+  # the critics of the large-batch off-policy learners (FastTD3, PQL): it bounds the features
+  # when the replay ratio is high, which keeps Q (and so the temperatures) from running away.
+  layer_norm: bool = False
 
   @nn.compact
   def __call__(self, x: jax.Array) -> jax.Array:
@@ -74,8 +78,16 @@ class BatchedMLP(nn.Module):
         shared = False
       else:
         x = jnp.einsum("h...i,hij->h...j", x, kernel)
-      x = x + bias.reshape((self.num_heads,) + (1,) * (x.ndim - 2) + (size,))
+      head_shape = (self.num_heads,) + (1,) * (x.ndim - 2) + (size,)
+      x = x + bias.reshape(head_shape)
       if not last:
+        if self.layer_norm:
+          scale = self.param(f"ln_scale_{i}", nn.initializers.ones, (self.num_heads, size))
+          offset = self.param(f"ln_bias_{i}", nn.initializers.zeros, (self.num_heads, size))
+          mean = jnp.mean(x, axis=-1, keepdims=True)
+          var = jnp.var(x, axis=-1, keepdims=True)
+          x = (x - mean) * jax.lax.rsqrt(var + 1e-6)
+          x = x * scale.reshape(head_shape) + offset.reshape(head_shape)
         x = self.activation(x)
     return x
 
@@ -119,6 +131,7 @@ class QModule(nn.Module):
   n_critics: int = 2
   activation: ActivationFn = nn.relu
   final_init_scale: float = 1e-3
+  layer_norm: bool = False
 
   @nn.compact
   def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -128,6 +141,7 @@ class QModule(nn.Module):
       layer_sizes=tuple(self.hidden_layer_sizes) + (1,),
       activation=self.activation,
       final_init_scale=self.final_init_scale,
+      layer_norm=self.layer_norm,
       name="critics",
     )(x)[..., 0]
     return jnp.moveaxis(q, 0, -1)
@@ -157,6 +171,7 @@ def make_hybrid_sac_networks(
   q_hidden_layer_sizes: Sequence[int] = (256, 256),
   activation: ActivationFn = nn.relu,
   final_init_scale: float = 1e-3,
+  q_layer_norm: bool = False,
 ) -> HybridSACNetworks:
   """Builds MAPLE's networks for `num_primitives` primitives with `param_size` params each."""
   if num_primitives < 1 or param_size < 1:
@@ -172,6 +187,7 @@ def make_hybrid_sac_networks(
     hidden_layer_sizes=tuple(q_hidden_layer_sizes),
     activation=activation,
     final_init_scale=final_init_scale,
+    layer_norm=q_layer_norm,
   )
   dummy_obs = jnp.zeros((1, observation_size))
   dummy_action = jnp.zeros((1, num_primitives + param_size))

@@ -105,6 +105,7 @@ def make_networks(env: PrimitiveEnv, config: SACConfig) -> networks_lib.HybridSA
     param_size=env.max_param_dim,
     policy_hidden_layer_sizes=config.policy_hidden_layer_sizes,
     q_hidden_layer_sizes=config.q_hidden_layer_sizes,
+    q_layer_norm=config.q_layer_norm,
   )
 
 
