@@ -10,6 +10,8 @@
 #   learn-door     Door IMP-HRL and MAPLE (LayerNorm critics), 3 seeds, side by side.
 #   learn-wipe     Wipe IMP-HRL and MAPLE (LayerNorm critics), 3 seeds, side by side.
 #   learn-cleanup  Cleanup IMP-HRL and MAPLE (LayerNorm critics), 3 seeds, side by side.
+#   entropy-phase  env steps until uniform-random calls put each task's first stage rewards in
+#                  the replay (experiments/entropy_phase.py), at 128 and 2,048 envs.
 #   bench          impjax bench on Lift at 4,096/16,384 envs with the MuJoCo C baseline.
 # Every piece writes its logs and reproduce folders (results/, report) into one tarball.
 set -uo pipefail
@@ -53,6 +55,11 @@ case $PIECE in
     A_ARGS="--tasks $t --methods imp-hrl --sac q_layer_norm=true" \
     B_ARGS="--tasks $t --methods maple --sac q_layer_norm=true" \
       run2 300 $t-imp-hrl $t-maple ;;
+  entropy-phase)
+    for n in 128 2048; do
+      python3 -m experiments.entropy_phase --num-envs $n --env-steps 400000 \
+        --json $W/entropy-phase-$n.json 2>&1 | tee $W/entropy-phase-$n.log
+    done ;;
   bench)
     python3 -m impjax.cli bench --task lift --num-envs 4096,16384 --no-primitive --repeats 2 \
       --steps 4 --json $W/bench-lift.json 2>&1 | tee $W/bench.log | tail -30 ;;

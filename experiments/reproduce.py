@@ -99,6 +99,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--force", action="store_true", help="retrain results that already exist")
   p.add_argument("--report-only", action="store_true", help="redraw the report from results/")
   p.add_argument("--no-progress", action="store_true", help="no per-epoch log lines")
+  p.add_argument(
+    "--suite",
+    default=None,
+    metavar="NAME",
+    help="run the learning regression suite NAME (cpu | gpu; impjax.suite) instead: resumable, "
+    "one run folder per task/method/seed under --out (default runs/suite-NAME)",
+  )
+  p.add_argument("--suite-only", default=None, metavar="PREFIX", help="suite runs named PREFIX*")
+  p.add_argument(
+    "--export", default=None, metavar="DIR", help="suite: copy each finished run's record to DIR"
+  )
 
 
 def _error(msg: str) -> int:
@@ -125,6 +136,17 @@ def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
   from impjax.train_cli import _parse_kv
 
+  if args.suite is not None:
+    from impjax import suite
+
+    if args.suite not in suite.SUITES:
+      return _error(f"unknown suite {args.suite!r}; valid suites: {', '.join(suite.SUITES)}")
+    try:
+      return suite.run_suite(
+        args.suite, args.out, args.export, args.suite_only, progress=not args.no_progress
+      )
+    except ValueError as e:
+      return _error(str(e))
   out = args.out or os.path.join("runs", "reproduce-ablation" if args.ablation else "reproduce")
   if args.report_only:
     results = load_results(out)

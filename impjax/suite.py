@@ -1,0 +1,230 @@
+"""The learning regression suite: a fixed set of training runs, resumable, with their evals.
+
+``impjax reproduce --suite cpu`` trains every run of ``SUITES["cpu"]`` (Lift and Door x IMP-HRL
+and MAPLE x seeds 0, 1, 2, on a small CPU) one after the other, each as an ``impjax train`` run
+folder under ``--out`` (default ``runs/suite-cpu``), then evaluates it on 100 fresh episodes
+(``impjax eval RUN --episodes 100`` -> ``eval.json``, plus the env steps and wall-clock to the
+first curve eval at 90 %). Run it again after an interruption: finished runs are skipped, an
+interrupted one resumes from its last checkpoint. ``--export DIR`` copies what a reader needs
+(config.json, metrics.jsonl, the final params/, eval.json; no checkpoints, no TensorBoard) to
+``DIR/<task>-<method>-s<seed>/`` and writes ``DIR/summary.md``, the table of docs/results.md.
+
+``--suite gpu`` is the same for all four tasks at GPU sizes (the device issue).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import time
+from typing import Any
+
+TARGET = 0.9  # the suite's success threshold (time-to-90 %, and >= 90 % final)
+EVAL_EPISODES = 100
+
+# The CPU learning settings (2 shared cores): 32 envs, 4 SGD steps of 256 rows per 16 env steps
+# (one update per four env steps), a short prefill. The temperature cap stays until a
+# measurement shows the LayerNorm critics hold the temperatures by themselves (docs/results.md).
+CPU_SAC = {
+  "updates_per_epoch": 128,
+  "batch_size": 256,
+  "prefill_env_steps": 4096,
+  "max_alpha": 2.0,
+}
+GPU_SAC = {"updates_per_epoch": 512, "prefill_env_steps": 16384, "q_layer_norm": True}
+
+
+@dataclasses.dataclass(frozen=True)
+class SuiteRun:
+  task: str
+  method: str
+  seed: int
+  num_envs: int
+  env_steps: int  # budget (low-level env steps, prefill included)
+  sac_overrides: dict[str, Any]
+  stop_at_success: float = 0.95  # stop training at this curve-eval success (32 episodes)
+
+  @property
+  def name(self) -> str:
+    return f"{self.task}-{self.method}-s{self.seed}"
+
+
+def _grid(tasks, num_envs, env_steps, sac) -> list[SuiteRun]:
+  return [
+    SuiteRun(t, m, s, num_envs, env_steps, dict(sac))
+    for t in tasks
+    for m in ("imp-hrl", "maple")
+    for s in (0, 1, 2)
+  ]
+
+
+SUITES: dict[str, list[SuiteRun]] = {
+  # Door first: minutes per run on 2 cores; Lift takes one to two hours per run there.
+  "cpu": _grid(("door", "lift"), 32, 1_000_000, CPU_SAC),
+  "gpu": _grid(("door", "lift", "wipe", "cleanup"), 128, 3_000_000, GPU_SAC),
+}
+
+
+def run_config(run: SuiteRun) -> dict[str, Any]:
+  """The run folder's config.json fields (as `impjax train` writes them)."""
+  return dict(
+    task=run.task,
+    method=run.method,
+    preset="fast",
+    num_envs=run.num_envs,
+    seed=run.seed,
+    env_steps=run.env_steps,
+    eval_every=None,
+    eval_every_steps=None,
+    eval_envs=32,
+    env_overrides={},
+    sac_overrides=dict(run.sac_overrides),
+  )
+
+
+def time_to_target(rows: list[dict], target: float = TARGET) -> tuple[float | None, float | None]:
+  """(env steps, wall-clock s) at the first curve eval with success >= target."""
+  from impjax.metrics import first_reaching
+
+  evals = [r for r in rows if "eval/episode_success" in r]
+  return first_reaching(
+    [r["training/env_steps"] for r in evals],
+    [r.get("training/walltime_total", r.get("training/walltime", 0.0)) for r in evals],
+    [r["eval/episode_success"] for r in evals],
+    target,
+  )
+
+
+def finished(run_dir: str) -> bool:
+  return os.path.exists(os.path.join(run_dir, "eval.json"))
+
+
+def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
+  """Trains (or resumes) one suite run, then evaluates it; returns the eval.json contents."""
+  from impjax import checkpoint, eval_cli, train_cli
+  from impjax.run_logging import read_metrics
+
+  resume = checkpoint.latest_step(run_dir) is not None
+  if not resume:
+    if os.path.exists(run_dir):
+      shutil.rmtree(run_dir)  # a run that died before its first checkpoint starts over
+    cfg = run_config(run)
+  else:
+    cfg = checkpoint.read_config(run_dir)
+  rows = read_metrics(run_dir) if os.path.exists(os.path.join(run_dir, "metrics.jsonl")) else []
+  done_training = rows and (
+    rows[-1].get("training/stopped_early") or rows[-1].get("training/env_steps", 0) >= run.env_steps
+  )
+  if not done_training:
+    code = train_cli._train(
+      cfg, run_dir, resume=resume, progress=progress, stop_at_success=run.stop_at_success
+    )
+    if code != 0:
+      raise RuntimeError(f"training {run.name} stopped with exit code {code}")
+  result = eval_cli.evaluate_run(run_dir, EVAL_EPISODES)
+  rows = read_metrics(run_dir)
+  steps, seconds = time_to_target(rows)
+  last = rows[-1]
+  result.update(
+    task=run.task,
+    method=run.method,
+    seed=run.seed,
+    env_steps_to_90=steps,
+    seconds_to_90=seconds,
+    seconds_to_success=seconds,
+    env_steps_trained=last.get("training/env_steps"),
+    seconds_trained=last.get("training/walltime_total", last.get("training/walltime")),
+  )
+  with open(os.path.join(run_dir, "eval.json"), "w") as f:
+    json.dump(result, f, indent=2)
+  return result
+
+
+def export_run(run_dir: str, dest: str) -> None:
+  """config.json, metrics.jsonl, the final params/<epoch>/ and eval.json into `dest`."""
+  from impjax import checkpoint
+
+  if os.path.exists(dest):
+    shutil.rmtree(dest)
+  os.makedirs(dest)
+  for name in ("config.json", "metrics.jsonl", "eval.json", "startup.json"):
+    src = os.path.join(run_dir, name)
+    if os.path.exists(src):
+      shutil.copy2(src, dest)
+  step = checkpoint.latest_step(run_dir, "params")
+  if step is not None:
+    src = os.path.join(run_dir, "params", str(step))
+    shutil.copytree(src, os.path.join(dest, "params", str(step)))
+
+
+def _fmt(x: Any, unit: str = "", missing: str = "n/a") -> str:
+  if x is None or (isinstance(x, float) and not math.isfinite(x)):
+    return missing
+  return f"{x:,.0f}{unit}"
+
+
+def summary_table(results: list[dict[str, Any]]) -> str:
+  """Markdown: one row per run (steps and wall-clock to 90 %, final success, force, f_comp)."""
+  lines = [
+    "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
+    "(100 episodes) | max force, successes (N) | f_comp |",
+    "|---|---:|---:|---:|---:|---:|---:|",
+  ]
+  for r in results:
+    force = (
+      f"{r['max_force_mean']:.0f} ± {r['max_force_std']:.0f}"
+      if math.isfinite(r.get("max_force_mean", math.nan))
+      else "n/a"
+    )
+    comp = r.get("compositionality", math.nan)
+    lines.append(
+      f"| {r['task']}-{r['method']}-s{r['seed']} "
+      f"| {_fmt(r['env_steps_to_90'], missing='not reached')} "
+      f"| {_fmt(r['seconds_to_90'], ' s', 'not reached')} | {_fmt(r['env_steps_trained'])} "
+      f"| {100 * r['success_rate']:.0f} % | {force} "
+      f"| {comp:.2f} |".replace("nan", "n/a")
+    )
+  return "\n".join(lines) + "\n"
+
+
+def run_suite(
+  name: str,
+  out: str | None = None,
+  export: str | None = None,
+  only: str | None = None,
+  progress: bool = True,
+) -> int:
+  """Runs (or continues) suite `name`; `only` filters runs by name prefix (e.g. 'door')."""
+  if name not in SUITES:
+    raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}")
+  out = out or os.path.join("runs", f"suite-{name}")
+  runs = [r for r in SUITES[name] if only is None or r.name.startswith(only)]
+  if not runs:
+    raise ValueError(f"no run of suite {name!r} starts with {only!r}")
+  results = []
+  for i, run in enumerate(runs):
+    run_dir = os.path.join(out, run.name)
+    if finished(run_dir):
+      with open(os.path.join(run_dir, "eval.json")) as f:
+        result = json.load(f)
+      print(f"[{i + 1}/{len(runs)}] {run.name}: done before ({100 * result['success_rate']:.0f} %)")
+    else:
+      print(f"[{i + 1}/{len(runs)}] {run.name}: training in {run_dir}", flush=True)
+      t0 = time.time()
+      result = train_and_evaluate(run, run_dir, progress=progress)
+      print(
+        f"[{i + 1}/{len(runs)}] {run.name}: {100 * result['success_rate']:.0f} % on "
+        f"{EVAL_EPISODES} episodes, 90 % at {_fmt(result['env_steps_to_90'])} env steps "
+        f"({time.time() - t0:.0f} s this session)",
+        flush=True,
+      )
+    results.append(result)
+    if export:
+      export_run(run_dir, os.path.join(export, run.name))
+      with open(os.path.join(export, "summary.md"), "w") as f:
+        f.write(summary_table(results))
+  print(summary_table(results))
+  return 0

@@ -1,0 +1,71 @@
+"""The learning regression suite's bookkeeping: its runs, resume/skip, export and table.
+
+The training itself is `impjax train`'s (tested in test_resume, test_cli); here it is replaced
+by a stand-in that writes what a finished run folder holds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from impjax import suite
+
+
+def test_cpu_suite_is_lift_and_door_both_methods_three_seeds():
+  names = {r.name for r in suite.SUITES["cpu"]}
+  methods = ("imp-hrl", "maple")
+  want = {f"{t}-{m}-s{s}" for t in ("lift", "door") for m in methods for s in (0, 1, 2)}
+  assert names == want
+  assert all(r.env_steps <= 1_000_000 for r in suite.SUITES["cpu"])
+  assert {r.task for r in suite.SUITES["gpu"]} == {"lift", "door", "wipe", "cleanup"}
+
+
+def test_time_to_target_reads_the_first_curve_eval_at_90():
+  rows = [
+    {"training/env_steps": 10, "training/walltime_total": 1.0},
+    {"training/env_steps": 20, "training/walltime_total": 2.0, "eval/episode_success": 0.5},
+    {"training/env_steps": 30, "training/walltime_total": 3.0, "eval/episode_success": 0.9},
+    {"training/env_steps": 40, "training/walltime_total": 4.0, "eval/episode_success": 1.0},
+  ]
+  assert suite.time_to_target(rows) == (30.0, 3.0)
+  assert suite.time_to_target(rows[:2]) == (None, None)
+
+
+def _fake_train(calls):
+  def train_and_evaluate(run, run_dir, progress=True):
+    calls.append(run.name)
+    os.makedirs(os.path.join(run_dir, "params", "7"), exist_ok=True)
+    open(os.path.join(run_dir, "params", "7", "x"), "w").close()
+    os.makedirs(os.path.join(run_dir, "checkpoints", "7"), exist_ok=True)
+    for name in ("config.json", "metrics.jsonl"):
+      open(os.path.join(run_dir, name), "w").write("{}\n")
+    result = dict(
+      task=run.task, method=run.method, seed=run.seed, success_rate=0.97,
+      max_force_mean=120.0, max_force_std=10.0, compositionality=0.9,
+      env_steps_to_90=50_000, seconds_to_90=600.0, env_steps_trained=60_000,
+    )  # fmt: skip
+    json.dump(result, open(os.path.join(run_dir, "eval.json"), "w"))
+    return result
+
+  return train_and_evaluate
+
+
+def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys):
+  calls = []
+  monkeypatch.setattr(suite, "train_and_evaluate", _fake_train(calls))
+  out, export = str(tmp_path / "runs"), str(tmp_path / "data")
+  assert suite.run_suite("cpu", out, export, only="door-imp-hrl", progress=False) == 0
+  assert calls == ["door-imp-hrl-s0", "door-imp-hrl-s1", "door-imp-hrl-s2"]
+  # A second call trains nothing: every run has its eval.json.
+  assert suite.run_suite("cpu", out, export, only="door-imp-hrl", progress=False) == 0
+  assert len(calls) == 3
+  exported = tmp_path / "data" / "door-imp-hrl-s1"
+  assert sorted(os.listdir(exported)) == ["config.json", "eval.json", "metrics.jsonl", "params"]
+  assert os.listdir(exported / "params") == ["7"]  # the final params, no checkpoints
+  table = (tmp_path / "data" / "summary.md").read_text()
+  assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 |" in table
+  with pytest.raises(ValueError, match="valid suites"):
+    suite.run_suite("tpu")
