@@ -25,15 +25,8 @@ from typing import Any
 TARGET = 0.9  # the suite's success threshold (time-to-90 %, and >= 90 % final)
 EVAL_EPISODES = 100
 
-# The CPU learning settings (2 shared cores): 32 envs, 4 SGD steps of 256 rows per 16 env steps
-# (one update per four env steps), a short prefill. The temperature cap stays until a
-# measurement shows the LayerNorm critics hold the temperatures by themselves (docs/results.md).
-CPU_SAC = {
-  "updates_per_epoch": 128,
-  "batch_size": 256,
-  "prefill_env_steps": 4096,
-  "max_alpha": 2.0,
-}
+# CPU: the `cpu` SAC preset at 32 envs (2 shared cores). GPU: `fast` at 128 envs per seed with
+# four SGD steps per 16 env steps and LayerNorm critics.
 GPU_SAC = {"updates_per_epoch": 512, "prefill_env_steps": 16384, "q_layer_norm": True}
 
 
@@ -44,6 +37,7 @@ class SuiteRun:
   seed: int
   num_envs: int
   env_steps: int  # budget (low-level env steps, prefill included)
+  preset: str
   sac_overrides: dict[str, Any]
   stop_at_success: float = 0.95  # stop training at this curve-eval success (32 episodes)
 
@@ -52,9 +46,9 @@ class SuiteRun:
     return f"{self.task}-{self.method}-s{self.seed}"
 
 
-def _grid(tasks, num_envs, env_steps, sac) -> list[SuiteRun]:
+def _grid(tasks, num_envs, env_steps, preset, sac) -> list[SuiteRun]:
   return [
-    SuiteRun(t, m, s, num_envs, env_steps, dict(sac))
+    SuiteRun(t, m, s, num_envs, env_steps, preset, dict(sac))
     for t in tasks
     for m in ("imp-hrl", "maple")
     for s in (0, 1, 2)
@@ -63,8 +57,8 @@ def _grid(tasks, num_envs, env_steps, sac) -> list[SuiteRun]:
 
 SUITES: dict[str, list[SuiteRun]] = {
   # Door first: minutes per run on 2 cores; Lift takes one to two hours per run there.
-  "cpu": _grid(("door", "lift"), 32, 1_000_000, CPU_SAC),
-  "gpu": _grid(("door", "lift", "wipe", "cleanup"), 128, 3_000_000, GPU_SAC),
+  "cpu": _grid(("door", "lift"), 32, 1_000_000, "cpu", {}),
+  "gpu": _grid(("door", "lift", "wipe", "cleanup"), 128, 3_000_000, "fast", GPU_SAC),
 }
 
 
@@ -73,7 +67,7 @@ def run_config(run: SuiteRun) -> dict[str, Any]:
   return dict(
     task=run.task,
     method=run.method,
-    preset="fast",
+    preset=run.preset,
     num_envs=run.num_envs,
     seed=run.seed,
     env_steps=run.env_steps,

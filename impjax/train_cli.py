@@ -16,7 +16,22 @@ import os
 import sys
 import time
 
-DEFAULTS = dict(task="lift", method="imp-hrl", preset="fast", num_envs=32, env_steps=40_000)
+# The README's main command: Door (it learns on every seed within minutes on 2 cores), the
+# device's preset (`cpu` on a CPU), stop at 95 % eval success or after 200k env steps.
+DEFAULTS = dict(
+  task="door",
+  method="imp-hrl",
+  preset="auto",
+  num_envs=32,
+  env_steps=200_000,
+  stop_at_success=0.95,
+)
+
+
+def _fraction_or_none(text: str) -> float | None:
+  if text.strip().lower() == "none":
+    return None
+  return float(text)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,7 +39,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--method", default=DEFAULTS["method"], help="imp-hrl | maple | case1 | case2 | case3"
   )
-  p.add_argument("--preset", default=DEFAULTS["preset"], help="SAC preset: fast | paper")
+  p.add_argument(
+    "--preset",
+    default=DEFAULTS["preset"],
+    help="SAC preset: auto (cpu on a CPU, else fast) | cpu | fast | paper",
+  )
   p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
   p.add_argument("--seed", type=int, default=0)
   p.add_argument(
@@ -68,10 +87,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   )
   p.add_argument(
     "--stop-at-success",
-    type=float,
-    default=None,
+    type=_fraction_or_none,
+    default=DEFAULTS["stop_at_success"],
     metavar="FRACTION",
-    help="stop once an eval's success rate reaches FRACTION (e.g. 0.8)",
+    help="stop once an eval's success rate reaches FRACTION "
+    f"(default {DEFAULTS['stop_at_success']}; 'none': train the whole --env-steps budget)",
   )
   p.add_argument(
     "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"
@@ -268,6 +288,8 @@ def _train(
     # A short run should not spend its whole budget prefilling: cap it at a tenth.
     sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
   if not resume:
+    if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
+      run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
     run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
     checkpoint.write_config(out, run_cfg)
   num_envs = run_cfg["num_envs"]

@@ -101,3 +101,11 @@ def test_entropy_schedule_and_eval_cadence_are_in_env_steps(num_envs):
   # Evals every 256 env steps in whole epochs (and after the last).
   every = round(256 / per_epoch)
   assert evals[:-1] == list(range(every, len(seen) + 1, every))[: len(evals) - 1]
+
+
+def test_cpu_preset_and_auto():
+  c = config.get_config("cpu")
+  assert (c.updates_per_epoch, c.batch_size, c.prefill_env_steps) == (128, 256, 4096)
+  assert c.max_alpha == 2.0
+  # This test process runs JAX on the CPU.
+  assert config.auto_preset() == "cpu" and config.get_config("auto") == c

@@ -121,12 +121,38 @@ def fast() -> SACConfig:
   return SACConfig()
 
 
-PRESETS = {"paper": paper, "fast": fast}
+def cpu() -> SACConfig:
+  """A few dozen envs on a small CPU (the README's main command, the CPU learning suite).
+
+  One SGD step of 256 rows per four env steps (128 per epoch of 16 steps x 32 envs), a short
+  prefill, and the temperature cap that kept the CPU Door and Lift runs from collapsing after
+  success (docs/results.md: uncapped, a Lift run peaked at 91 % and fell to 6 % as alpha_s rose
+  from 1 to 3.9; 2.0 is above what exploration used).
+  """
+  return fast().replace(
+    updates_per_epoch=128,
+    batch_size=256,
+    prefill_env_steps=4096,
+    max_alpha=2.0,
+  )
+
+
+PRESETS = {"paper": paper, "fast": fast, "cpu": cpu}
 DEFAULT_PRESET = "fast"
 
 
+def auto_preset() -> str:
+  """'cpu' when JAX runs on the CPU, else 'fast' (thousands of envs on an accelerator)."""
+  import jax
+
+  return "cpu" if jax.default_backend() == "cpu" else "fast"
+
+
 def get_config(name: str = DEFAULT_PRESET, **overrides) -> SACConfig:
-  """A preset by name, with field overrides; unknown names raise ValueError."""
+  """A preset by name ('auto': `auto_preset()`), with field overrides; unknown names raise
+  ValueError."""
+  if name == "auto":
+    name = auto_preset()
   if name not in PRESETS:
     raise ValueError(f"unknown SAC preset {name!r}; valid: {sorted(PRESETS)}")
   valid = [f.name for f in dataclasses.fields(SACConfig)]
