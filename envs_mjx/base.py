@@ -20,6 +20,7 @@ from mujoco import mjx
 
 from envs_mjx import physics
 from impjax import affordance
+from impjax import validation as v
 from impjax.agents.types import State
 from impjax.control import (
   ControllerConfig,
@@ -80,6 +81,57 @@ class TaskConfig:
   controller: ControllerConfig = ControllerConfig()
   primitives: PrimitiveConfig = PrimitiveConfig()
 
+  def __post_init__(self):
+    # Names first: their messages list the valid ones.
+    v.STRING.check("method", self.method)
+    get_method(self.method)
+    if self.backend not in BACKENDS:
+      raise ValueError(f"unknown backend {self.backend!r}; valid backends: {', '.join(BACKENDS)}")
+    v.check_fields(self, TASK_CHECKS)
+    for s in self.skills:
+      if s not in PRIMITIVE_NAMES:
+        raise ValueError(f"unknown skill {s!r}; valid skills: {', '.join(PRIMITIVE_NAMES)}")
+    n_sub = self.control_dt / self.sim_dt
+    if abs(n_sub - round(n_sub)) > 1e-6 or n_sub < 1:
+      raise ValueError(
+        f"control_dt ({self.control_dt}) must be a whole multiple of sim_dt ({self.sim_dt})"
+      )
+    # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
+    k_max = self.controller.k_max
+    if np.sqrt(k_max) * self.sim_dt > 0.5:
+      raise ValueError(
+        f"k_max={k_max} with sim_dt={self.sim_dt} is unstable "
+        f"(sqrt(k_max)*sim_dt = {np.sqrt(k_max) * self.sim_dt:.2f} > 0.5): "
+        "lower k_max or sim_dt"
+      )
+
+
+# What each TaskConfig field allows (tests assert every field has an entry: add one with a new
+# field). Controller and primitive fields are checked by their own configs.
+TASK_CHECKS: dict[str, v.Kind] = {
+  "method": v.STRING,
+  "sim_dt": v.POSITIVE,
+  "control_dt": v.POSITIVE,
+  "horizon": v.POSITIVE_INT,
+  "solver_iterations": v.POSITIVE_INT,
+  "ls_iterations": v.POSITIVE_INT,
+  "reward_scale": v.POSITIVE,
+  "aff_penalty": v.NON_NEGATIVE,
+  "aff_scale": v.NON_NEGATIVE,
+  "stiffness_aff_scale": v.NON_NEGATIVE,
+  "coupling_weight": v.PROBABILITY,
+  "skills": v.sequence_of(v.STRING, non_empty=True),
+  "gripper_speed": v.POSITIVE,
+  "table_friction": v.ordered_pair(v.NON_NEGATIVE),
+  "table_height": v.ordered_pair(v.FINITE),
+  "init_qpos_noise": v.NON_NEGATIVE,
+  "max_qvel": v.POSITIVE,
+  "backend": v.one_of(*BACKENDS),
+  "c_nthread": v.POSITIVE_INT,
+  "controller": v.instance(ControllerConfig),
+  "primitives": v.instance(PrimitiveConfig),
+}
+
 
 def apply_overrides(config: TaskConfig, overrides: dict[str, Any]) -> TaskConfig:
   """``make(name, beta=2.0, horizon=100, ...)``: top-level, controller or primitive fields."""
@@ -121,28 +173,9 @@ class PandaPrimitiveEnv:
 
   def __init__(self, config: TaskConfig):
     self.config = config
-    if config.backend not in BACKENDS:
-      raise ValueError(f"unknown backend {config.backend!r}; valid backends: {', '.join(BACKENDS)}")
+    # TaskConfig checked its fields when built (TaskConfig.__post_init__).
     self.method: MethodConfig = get_method(config.method)
-    for s in config.skills:
-      if s not in PRIMITIVE_NAMES:
-        raise ValueError(f"unknown skill {s!r}; valid skills: {', '.join(PRIMITIVE_NAMES)}")
-    n_sub = config.control_dt / config.sim_dt
-    if abs(n_sub - round(n_sub)) > 1e-6 or n_sub < 1:
-      raise ValueError(
-        f"control_dt ({config.control_dt}) must be a whole multiple of sim_dt ({config.sim_dt})"
-      )
-    self.n_substeps = int(round(n_sub))
-    ctrl = config.controller
-    if not (0 < ctrl.k_min < ctrl.k_max):
-      raise ValueError(f"need 0 < k_min < k_max, got [{ctrl.k_min}, {ctrl.k_max}]")
-    # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
-    if np.sqrt(ctrl.k_max) * config.sim_dt > 0.5:
-      raise ValueError(
-        f"k_max={ctrl.k_max} with sim_dt={config.sim_dt} is unstable "
-        f"(sqrt(k_max)*sim_dt = {np.sqrt(ctrl.k_max) * config.sim_dt:.2f} > 0.5): "
-        "lower k_max or sim_dt"
-      )
+    self.n_substeps = int(round(config.control_dt / config.sim_dt))
 
     mj_model = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, self.xml_name))
     mj_model.opt.timestep = config.sim_dt

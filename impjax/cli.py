@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import NoReturn
 
 from impjax import _xla_flags  # noqa: F401  (before any JAX import)
 
@@ -23,8 +24,15 @@ VERBS: dict[str, tuple[str, str]] = {
 }
 
 
+class ArgumentParser(argparse.ArgumentParser):
+  """Bad flags get one line on stderr (exit 2), not the usage block: the error is the news."""
+
+  def error(self, message: str) -> NoReturn:
+    self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, object]]:
-  parser = argparse.ArgumentParser(prog="impjax", description=__doc__.splitlines()[0])
+  parser = ArgumentParser(prog="impjax", description=__doc__.splitlines()[0])
   sub = parser.add_subparsers(dest="verb", metavar="VERB")
   modules: dict[str, object] = {}
   requested = sys.argv[1] if len(sys.argv) > 1 else None
@@ -56,7 +64,15 @@ def main(argv: list[str] | None = None) -> int:
   if module is None:
     print(f"impjax {args.verb}: not available in this version.", file=sys.stderr)
     return 2
-  return int(module.run(args) or 0)
+  try:
+    return int(module.run(args) or 0)
+  except SystemExit as e:
+    # Verbs stop on bad input with SystemExit("impjax VERB: ..."): one line, and the usage
+    # error's exit status, not 1.
+    if isinstance(e.code, str):
+      print(e.code, file=sys.stderr)
+      return 2
+    raise
 
 
 if __name__ == "__main__":

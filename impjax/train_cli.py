@@ -15,6 +15,9 @@ import math
 import os
 import sys
 import time
+from typing import Any
+
+from impjax import validation as v
 
 DEFAULTS = dict(task="lift", method="imp-hrl", preset="fast", num_envs=32, env_steps=40_000)
 
@@ -93,16 +96,85 @@ def _error(msg: str) -> int:
   return 2
 
 
+# What each run setting allows; flags in UNSET are None when not given.
+RUN_CHECKS: dict[str, v.Kind] = {
+  "num_envs": v.POSITIVE_INT,
+  "seed": v.SEED,
+  "env_steps": v.POSITIVE_INT,
+  "eval_every": v.POSITIVE_INT,
+  "eval_envs": v.POSITIVE_INT,
+  "beta": v.NON_NEGATIVE,
+  "gamma": v.NON_NEGATIVE,
+  "stop_at_success": v.PROBABILITY,
+  # 0 is valid: stop after the first epoch (startup benchmarks use it).
+  "time_limit": v.NON_NEGATIVE,
+}
+UNSET = ("env_steps", "beta", "gamma", "stop_at_success", "time_limit")
+
+
+def build_configs(run_cfg: dict) -> tuple[Any, Any]:
+  """(TaskConfig, SACConfig) of a run's settings, checked; builds no env and starts no JAX."""
+  import envs_mjx
+  from impjax.agents import config as sac_config
+
+  if run_cfg["preset"] not in sac_config.PRESETS:  # before the env: the cheaper message first
+    raise ValueError(
+      f"unknown SAC preset {run_cfg['preset']!r}; valid: {sorted(sac_config.PRESETS)}"
+    )
+  env_cfg = envs_mjx.default_config(
+    run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"]
+  )
+  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
+  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
+    # A short run should not spend its whole budget prefilling: cap it at a tenth.
+    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  return env_cfg, sac
+
+
+def check_devices(num_envs: int, sac: Any, device_count: int) -> None:
+  """Envs, batch and replay are split over devices: each must split evenly (before any work)."""
+  v.check_divisible(
+    {
+      "--num-envs": num_envs,
+      "batch_size": sac.batch_size,
+      "replay_capacity": sac.replay_capacity,
+    },
+    device_count,
+  )
+  if sac.replay_capacity < num_envs:
+    raise ValueError(
+      f"replay_capacity={sac.replay_capacity} is below --num-envs {num_envs}; raise it"
+    )
+
+
+def _saved_settings(saved: dict) -> None:
+  """A resumed run's config.json must still describe a valid run (it may have been edited)."""
+  missing = [k for k in ("task", "method", "preset", "num_envs", "env_steps") if k not in saved]
+  if missing:
+    raise ValueError(f"config.json lacks {', '.join(missing)}: not a run made by impjax train")
+  for key in ("num_envs", "env_steps", "eval_every", "eval_envs", "seed"):
+    if key in saved:
+      RUN_CHECKS[key].check(f"config.json {key}", saved[key])
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
 
   out = args.out or os.path.join("runs", f"{args.task}-{args.method}-s{args.seed}")
+  # Everything is checked before a folder is made or JAX starts.
+  try:
+    v.check_args(args, RUN_CHECKS, skip_none=UNSET)
+    if os.path.exists(out) and not os.path.isdir(out):
+      raise ValueError(f"--out {out} is a file, not a folder")
+  except ValueError as e:
+    return _error(str(e))
   if args.resume:
     from impjax import checkpoint
 
     try:
       saved = checkpoint.read_config(out)
-    except FileNotFoundError as e:
+      _saved_settings(saved)
+    except (FileNotFoundError, ValueError) as e:
       return _error(str(e))
     run_cfg = saved
     if args.env_steps is not None:
@@ -112,7 +184,10 @@ def run(args: argparse.Namespace) -> int:
           "a resumed run can only be extended"
         )
       run_cfg = {**saved, "env_steps": args.env_steps}
-      checkpoint.write_config(out, run_cfg)
+    try:
+      _, sac = build_configs({"env_overrides": {}, "sac_overrides": {}, **run_cfg})
+    except ValueError as e:
+      return _error(f"{out}/config.json: {e}")
   else:
     try:
       get_method(args.method)
@@ -122,26 +197,33 @@ def run(args: argparse.Namespace) -> int:
       if args.gamma is not None:
         env_overrides["gamma"] = args.gamma
       sac_overrides = _parse_kv(args.sac, "SAC")
+      run_cfg = dict(
+        task=args.task,
+        method=args.method,
+        preset=args.preset,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
+        eval_every=args.eval_every,
+        eval_envs=args.eval_envs,
+        env_overrides=env_overrides,
+        sac_overrides=sac_overrides,
+      )
+      _, sac = build_configs(run_cfg)
     except ValueError as e:
       return _error(str(e))
     if os.path.exists(os.path.join(out, "config.json")):
       return _error(f"{out} already holds a run: pass --resume to continue it, or another --out")
-    run_cfg = dict(
-      task=args.task,
-      method=args.method,
-      preset=args.preset,
-      num_envs=args.num_envs,
-      seed=args.seed,
-      env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
-      eval_every=args.eval_every,
-      eval_envs=args.eval_envs,
-      env_overrides=env_overrides,
-      sac_overrides=sac_overrides,
-    )
-  if args.distributed:
-    import jax
+  import jax
 
+  if args.distributed:
     jax.distributed.initialize()
+  try:
+    check_devices(run_cfg["num_envs"], sac, jax.device_count())
+  except ValueError as e:
+    return _error(str(e))
+  if args.resume and args.env_steps is not None:
+    checkpoint.write_config(out, run_cfg)
   try:
     return _train(
       run_cfg,
@@ -236,7 +318,6 @@ def _train(
   import envs_mjx
   import impjax
   from impjax import checkpoint
-  from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
   from impjax.metrics import reaches_target
   from impjax.run_logging import RunLogger
@@ -250,10 +331,7 @@ def _train(
       return _error(f"{out} has no checkpoint to resume from")
   startup.enter("build")
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
-  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
-  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
-    # A short run should not spend its whole budget prefilling: cap it at a tenth.
-    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  _, sac = build_configs(run_cfg)
   if not resume:
     run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
     checkpoint.write_config(out, run_cfg)

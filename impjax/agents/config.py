@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from impjax import validation as v
+
 
 @dataclasses.dataclass(frozen=True)
 class SACConfig:
@@ -50,8 +52,9 @@ class SACConfig:
   entropy_schedule_epochs: int = 20
 
   def __post_init__(self):
-    if self.max_alpha is not None and not self.max_alpha > 0:
-      raise ValueError(f"max_alpha must be positive (or None for no cap), got {self.max_alpha}")
+    if self.max_alpha is not None and not (v.is_number(self.max_alpha) and self.max_alpha > 0):
+      raise ValueError(f"max_alpha must be positive (or None for no cap), got {self.max_alpha!r}")
+    v.check_fields(self, CHECKS)
 
   def rollout_steps(self, num_envs: int) -> int:
     """Control steps every env takes per epoch (a multiple of `num_chunks`)."""
@@ -70,6 +73,35 @@ class SACConfig:
 
   def replace(self, **overrides) -> SACConfig:
     return dataclasses.replace(self, **overrides)
+
+
+# What each field allows (tests assert every field has an entry: add one with a new field).
+CHECKS: dict[str, v.Kind] = {
+  "policy_hidden_layer_sizes": v.sequence_of(v.POSITIVE_INT),
+  "q_hidden_layer_sizes": v.sequence_of(v.POSITIVE_INT),
+  "policy_learning_rate": v.POSITIVE,
+  "q_learning_rate": v.POSITIVE,
+  "alpha_learning_rate": v.POSITIVE,
+  "max_grad_norm": v.optional(v.POSITIVE),
+  "init_log_alpha": v.FINITE,
+  "max_alpha": v.optional(v.POSITIVE),
+  "batch_size": v.POSITIVE_INT,
+  "tau": v.UNIT_OPEN_CLOSED,
+  "discount": v.UNIT_OPEN_CLOSED,
+  "reward_scale": v.POSITIVE,
+  "terminals_all_false": v.BOOL,
+  "replay_capacity": v.POSITIVE_INT,
+  "env_steps_per_epoch": v.POSITIVE_INT,
+  "rollout_steps_per_env": v.optional(v.POSITIVE_INT),
+  "updates_per_epoch": v.POSITIVE_INT,
+  "num_chunks": v.POSITIVE_INT,
+  "prefill_env_steps": v.NON_NEGATIVE_INT,
+  "target_entropy_factor_s": v.FINITE,
+  "init_target_entropy_factor_s": v.FINITE,
+  "target_entropy_p": v.optional(v.FINITE),
+  "init_target_entropy_p": v.FINITE,
+  "entropy_schedule_epochs": v.NON_NEGATIVE_INT,
+}
 
 
 def paper() -> SACConfig:

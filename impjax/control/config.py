@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from impjax import validation as v
 from impjax.control.impedance import INVERSES
 
 
@@ -39,3 +40,24 @@ class ControllerConfig:
   def __post_init__(self):
     if self.inverse not in INVERSES:
       raise ValueError(f"controller.inverse must be one of {INVERSES}, got {self.inverse!r}")
+    v.check_fields(self, CHECKS)
+    if not self.k_min < self.k_max:
+      raise ValueError(f"need 0 < k_min < k_max, got [{self.k_min}, {self.k_max}]")
+
+
+# What each field allows (tests assert every field has an entry: add one with a new field).
+CHECKS: dict[str, v.Kind] = {
+  "k_min": v.POSITIVE,
+  "k_max": v.POSITIVE,
+  "damping_ratio": v.POSITIVE,
+  "k_roll_pitch": v.POSITIVE,
+  "inverse": v.one_of(*INVERSES),
+  "nullspace_kp": v.NON_NEGATIVE,
+  "beta": v.NON_NEGATIVE,
+  "gamma": v.NON_NEGATIVE,
+  "adaptive": v.BOOL,
+  "interpolate": v.BOOL,
+  "max_pos_step": v.POSITIVE,
+  "max_yaw_step": v.POSITIVE,
+  "fixed_stiffness": v.POSITIVE,
+}

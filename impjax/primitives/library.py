@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from impjax import validation as v
 from impjax.control.adaptive import wrap_angle
 
 # Global primitive ids, in MAPLE's SKILL_NAMES order.
@@ -51,6 +52,27 @@ class PrimitiveConfig:
   num_reach_steps: int = 2
   num_grasp_steps: int = 3
   max_calls: tuple[int, ...] = MAX_CALLS
+
+  def __post_init__(self):
+    v.check_fields(self, CHECKS)
+
+
+# What each field allows (tests assert every field has an entry: add one with a new field).
+# Thresholds may be negative: a primitive that never declares itself done (physics tests).
+CHECKS: dict[str, v.Kind] = {
+  "xyz_bounds": v.box(3),
+  "grasp_push_xyz_bounds": v.box(3),
+  "position_limits": v.box(3),
+  "push_delta_scale": v.sequence_of(v.NON_NEGATIVE, length=3),
+  "atomic_delta_scale": v.POSITIVE,
+  "yaw_range": v.POSITIVE,
+  "lift_height": v.FINITE,
+  "reach_threshold": v.FINITE,
+  "yaw_threshold": v.FINITE,
+  "num_reach_steps": v.NON_NEGATIVE_INT,
+  "num_grasp_steps": v.NON_NEGATIVE_INT,
+  "max_calls": v.sequence_of(v.POSITIVE_INT, length=len(PRIMITIVE_NAMES)),
+}
 
 
 @struct.dataclass
