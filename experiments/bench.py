@@ -42,7 +42,10 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from impjax import _xla_flags  # noqa: F401  (before JAX starts)
+from impjax import (
+  _xla_flags,  # noqa: F401  (before JAX starts)
+  validation,
+)
 
 ALL_BATCH_SIZES = (1, 4, 16, 64, 256, 1024, 4096, 16384)
 CPU_MAX_ENVS = 1024  # --all on CPU: larger batches only get slower per env and take minutes
@@ -944,7 +947,9 @@ def _size_list(text: str | None, default: list[int], flag: str) -> list[int]:
     return default
   if text.strip().lower() == "none":
     return []
-  bad = SystemExit(f"impjax bench: {flag} wants positive batch sizes like 1,64,1024, got {text!r}")
+  bad = SystemExit(
+    f"impjax bench: error: {flag} wants positive batch sizes like 1,64,1024, got {text!r}"
+  )
   try:
     sizes = [int(x) for x in text.split(",") if x.strip()]
   except ValueError:
@@ -966,7 +971,7 @@ def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   from impjax.train_cli import _parse_kv
 
   if not args.all and args.task not in envs_mjx.names():
-    raise SystemExit(f"impjax bench: unknown task {args.task!r}; valid tasks: "
+    raise SystemExit(f"impjax bench: error: unknown task {args.task!r}; valid tasks: "
                      f"{', '.join(envs_mjx.names())}")  # fmt: skip
   tasks = envs_mjx.names() if args.all else [args.task]
   try:  # a bad --env would otherwise end in a traceback after the header, or in a worker
@@ -974,7 +979,7 @@ def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
     for task in tasks:
       envs_mjx.default_config(task, **overrides)
   except (ValueError, TypeError) as e:
-    raise SystemExit(f"impjax bench: --env: {e}") from None
+    raise SystemExit(f"impjax bench: error: --env: {e}") from None
   sizes = _batch_sizes(args)
   device = device_description()
   print(f"device: {device}")
@@ -984,8 +989,36 @@ def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   return overrides, tasks, sizes, device
 
 
+# What each flag allows; flags in UNSET are None when not given.
+RUN_CHECKS: dict[str, validation.Kind] = {
+  "steps": validation.POSITIVE_INT,
+  "repeats": validation.POSITIVE_INT,
+  "budget_s": validation.POSITIVE,
+  "max_envs": validation.POSITIVE_INT,
+  "sgd_steps": validation.POSITIVE_INT,
+  "seed": validation.SEED,
+  "jobs": validation.POSITIVE_INT,
+}
+UNSET = ("max_envs",)
+
+
+def check_args(args: argparse.Namespace) -> None:
+  """Every flag, before the workers or JAX start (raises SystemExit with one line)."""
+  try:
+    validation.check_args(args, RUN_CHECKS, skip_none=UNSET)
+  except ValueError as e:
+    raise SystemExit(f"impjax bench: error: {e}") from None
+  for text, flag in (
+    (args.num_envs, "--num-envs"),
+    (args.train_envs, "--train-envs"),
+    (args.overhead_envs, "--overhead-envs"),
+  ):
+    _size_list(text, [], flag)
+
+
 def run(args: argparse.Namespace) -> int:
   global TIMING_LOCK
+  check_args(args)
   TIMING_LOCK = args.timing_lock
   if args.jobs > 1:  # before anything starts JAX: the workers own the device
     from experiments import bench_jobs

@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from impjax import validation as v
+
 PAPER_TASKS = ("lift", "door", "wipe", "cleanup")
 ABLATION_METHODS = ("case1", "case2", "case3", "imp-hrl")
 ROW_LABELS = {
@@ -116,9 +118,27 @@ def resolve_tasks(
   return run, [t for t in requested if t not in available]
 
 
+# What each flag allows; flags in UNSET are None when not given.
+RUN_CHECKS: dict[str, v.Kind] = {
+  "seeds": v.POSITIVE_INT,
+  "seed_offset": v.SEED,
+  "seed_batch": v.NON_NEGATIVE_INT,
+  "num_envs": v.POSITIVE_INT,
+  "env_steps": v.POSITIVE_INT,
+  "eval_every": v.POSITIVE_INT,
+  "curve_episodes": v.POSITIVE_INT,
+  "success_episodes": v.POSITIVE_INT,
+  "force_episodes": v.POSITIVE_INT,
+  "comp_runs": v.POSITIVE_INT,
+  "time_limit": v.NON_NEGATIVE,
+  "success_target": v.PROBABILITY,
+}
+UNSET = ("time_limit", "success_target")
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
-  from impjax.train_cli import _parse_kv
+  from impjax.train_cli import _parse_kv, check_devices
 
   out = args.out or os.path.join("runs", "reproduce-ablation" if args.ablation else "reproduce")
   if args.report_only:
@@ -129,12 +149,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {len(paths)} report files to {out}")
     return 0
   try:
+    if args.seeds < 1:  # the older message, kept
+      raise ValueError("--seeds must be at least 1")
+    v.check_args(args, RUN_CHECKS, skip_none=UNSET)
+    if args.seed_offset + args.seeds - 1 > v.MAX_SEED:
+      raise ValueError(f"--seed-offset + --seeds must stay below {v.MAX_SEED}")
     requested = [args.task] if args.ablation else _split(args.tasks)
     methods = list(ABLATION_METHODS) if args.ablation else _split(args.methods)
     for m in methods:
       get_method(m)
-    if args.seeds < 1:
-      raise ValueError("--seeds must be at least 1")
     env_overrides = _parse_kv(args.env, "env")
     sac_overrides = _parse_kv(args.sac, "SAC")
     import envs_mjx
@@ -162,6 +185,12 @@ def run(args: argparse.Namespace) -> int:
     sac = sac_config.get_config(args.preset, **sac_overrides)
   except (ValueError, TypeError) as e:
     return _error(f"--sac: {e}")
+  import jax
+
+  try:
+    check_devices(args.num_envs, sac, jax.device_count())
+  except ValueError as e:
+    return _error(str(e))
   seeds = [args.seed_offset + i for i in range(args.seeds)]
   run_info = dict(
     preset=args.preset,

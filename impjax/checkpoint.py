@@ -71,11 +71,37 @@ def write_config(run_dir: str, config: dict) -> None:
 
 
 def read_config(run_dir: str) -> dict:
+  """The run's config.json; FileNotFoundError / ValueError with one-line messages."""
+  if not os.path.isdir(run_dir):
+    raise FileNotFoundError(f"no run folder {run_dir}")
   path = os.path.join(run_dir, "config.json")
   if not os.path.exists(path):
     raise FileNotFoundError(f"{run_dir} is not a run folder (no config.json); train one first")
-  with open(path) as f:
-    return json.load(f)
+  try:
+    with open(path) as f:
+      config = json.load(f)
+  except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    raise ValueError(f"{path} is not valid JSON ({e}); the run folder is damaged") from None
+  if not isinstance(config, dict):
+    raise ValueError(f"{path} holds no run configuration; the run folder is damaged")
+  return config
+
+
+def check_run(run_dir: str, kind: str = "params") -> tuple[dict, int]:
+  """(config, latest ``kind`` step) of a run folder with saved parameters, checked before any
+  env is built: a folder that is not a run, or a run without parameters, says so in one line."""
+  config = read_config(run_dir)
+  for key in ("task", "method", "sac"):
+    if key not in config:
+      raise ValueError(f"{run_dir}/config.json lacks {key!r}: not a run made by impjax train")
+  step = latest_step(run_dir, kind)
+  if step is None:
+    what = "best parameters" if kind == "best" else "saved parameters"
+    raise FileNotFoundError(
+      f"{run_dir} has no {what} yet ({kind}/ is empty): train it longer"
+      + (", or evaluate without --best" if kind == "best" else "")
+    )
+  return config, step
 
 
 class RunParams(NamedTuple):
@@ -92,13 +118,10 @@ def load_params(run_dir: str, kind: str = "params") -> RunParams:
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
 
-  cfg = read_config(run_dir)
+  cfg, step = check_run(run_dir, kind)
   env = envs_mjx.make(cfg["task"], method=cfg["method"], **cfg.get("env_overrides", {}))
   sac = sac_config.SACConfig(**_tuples(cfg["sac"]))
   networks = sac_train.make_networks(env, sac)
-  step = latest_step(run_dir, kind)
-  if step is None:
-    raise FileNotFoundError(f"{run_dir} has no saved parameters yet ({kind}/ is empty)")
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
   return RunParams(env, networks, restore_tree(run_dir, kind, step, like), step, cfg)
 

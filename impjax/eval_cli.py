@@ -82,14 +82,22 @@ def evaluate_run(
 
 
 def run(args: argparse.Namespace) -> int:
-  if not os.path.isdir(args.run_dir):
-    print(f"impjax eval: error: no run folder {args.run_dir}", file=sys.stderr)
+  from impjax import checkpoint, validation
+
+  kind = "best" if args.best else "params"
+  try:  # before any env is built or JAX starts
+    validation.check_args(args, {"episodes": validation.POSITIVE_INT, "seed": validation.SEED})
+    checkpoint.check_run(args.run_dir, kind)
+    if args.out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
+      raise ValueError(f"--out {args.out}: no folder {os.path.dirname(args.out)}")
+  except (FileNotFoundError, ValueError) as e:
+    print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2
   try:
     r = evaluate_run(
       args.run_dir, args.episodes, args.seed, not args.stochastic, "best" if args.best else "params"
     )
-  except FileNotFoundError as e:
+  except (FileNotFoundError, ValueError) as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2
   print(f"run {r['run_dir']} (params of epoch {r['params_epoch']}), {r['episodes']} episodes")

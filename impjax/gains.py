@@ -50,6 +50,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from impjax import validation as v
+
 SCHEMES = ("central", "forward")
 
 
@@ -93,8 +95,21 @@ class FitOptions:
       raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
     if self.map_from not in ("stiffness", "force"):
       raise ValueError(f"map_from must be 'stiffness' or 'force', got {self.map_from!r}")
-    if self.smooth < 1 or self.smooth % 2 == 0:
+    if not v.is_int(self.smooth) or self.smooth < 1 or self.smooth % 2 == 0:
       raise ValueError(f"smooth must be an odd window >= 1, got {self.smooth}")
+    v.check_fields(self, FIT_CHECKS)
+
+
+FIT_CHECKS: dict[str, v.Kind] = {
+  "control_dt": v.POSITIVE,
+  "k_range": v.ordered_pair(v.FINITE, strict=True),
+  "kh_range": v.ordered_pair(v.FINITE, strict=True),
+  "f_range": v.ordered_pair(v.FINITE, strict=True),
+  "min_disp": v.POSITIVE,
+  "exclude_saturated": v.BOOL,
+  "saturation_margin": v.NON_NEGATIVE,
+  "axes": v.optional(v.sequence_of(v.STRING, non_empty=True)),
+}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,6 +21,9 @@ import warnings
 
 import numpy as np
 
+from impjax.validation import FINITE, POSITIVE, POSITIVE_INT, SEED, Kind, is_int
+from impjax.validation import check_args as check_args_
+
 DEFAULT_CAMERA = {
   "lookat": (-0.05, 0.0, 0.88),
   "distance": 1.55,
@@ -207,16 +210,53 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--distance", type=float, default=DEFAULT_CAMERA["distance"])
 
 
+FRAME_SIZE = Kind(
+  "frame_size", "an integer in [1, 8192] (pixels)", lambda x: is_int(x) and 0 < x <= 8192
+)
+# What each flag allows; flags in UNSET are None when not given.
+RUN_CHECKS: dict[str, Kind] = {
+  "num_envs": POSITIVE_INT,
+  "seed": SEED,
+  "steps": POSITIVE_INT,
+  "width": FRAME_SIZE,
+  "height": FRAME_SIZE,
+  "azimuth": FINITE,
+  "elevation": FINITE,
+  "distance": POSITIVE,
+}
+UNSET = ("steps",)
+FORMATS = (".mp4", ".gif", ".png")
+
+
+def check_args(args: argparse.Namespace) -> None:
+  """Every flag and the policy's run folder, before GL, an env or JAX start (ValueError)."""
+  from impjax import checkpoint
+
+  if args.policy and args.scripted:
+    raise ValueError("choose --policy or --scripted, not both")
+  check_args_(args, RUN_CHECKS, skip_none=UNSET)
+  if os.path.splitext(args.out)[1].lower() not in FORMATS:
+    raise ValueError(f"--out {args.out!r} must end in {', '.join(FORMATS)}")
+  if args.policy:
+    checkpoint.check_run(args.policy)
+  else:
+    import envs_mjx
+
+    envs_mjx.default_config(args.task)  # an unknown task lists the valid ones
+
+
 def run(args: argparse.Namespace) -> int:
+  try:
+    check_args(args)
+  except (FileNotFoundError, ValueError) as e:
+    print(f"impjax render: error: {e}", file=sys.stderr)
+    return 2
   backend = ensure_gl_backend()
   import jax
 
   import envs_mjx
   from experiments import scripted
 
-  if args.policy and args.scripted:
-    print("impjax render: choose --policy or --scripted, not both", file=sys.stderr)
-    return 2
   env = None if args.policy else envs_mjx.make(args.task)
   try:
     env, policy = _policy(args, env)

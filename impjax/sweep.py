@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from impjax import validation as v
+
 DEFAULTS = dict(
   task="wipe",
   method="imp-hrl",
@@ -94,13 +96,27 @@ def _error(msg: str) -> int:
   return 2
 
 
+# What each flag allows (the same words as impjax train's).
+RUN_CHECKS: dict[str, v.Kind] = {
+  "num_envs": v.POSITIVE_INT,
+  "env_steps": v.POSITIVE_INT,
+  "seed": v.SEED,
+  "eval_every": v.POSITIVE_INT,
+  "eval_envs": v.POSITIVE_INT,
+}
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
-  from impjax.train_cli import _parse_kv
+  from impjax.train_cli import _parse_kv, check_devices
 
   try:
+    v.check_args(args, RUN_CHECKS)
     betas = parse_grid(args.beta, "beta")
     gammas = parse_grid(args.gamma, "gamma")
+    for what, values in (("beta", betas), ("gamma", gammas)):
+      if min(values) < 0:
+        raise ValueError(f"--{what} values must be >= 0, got {min(values):g}")
     method = get_method(args.method)
     env_overrides = _parse_kv(args.env, "env")
     sac_overrides = _parse_kv(args.sac, "SAC")
@@ -124,12 +140,16 @@ def run(args: argparse.Namespace) -> int:
   if os.path.exists(os.path.join(out, "sweep.json")):
     return _error(f"{out} already holds a sweep; pass another --out")
 
+  import jax
+
   from impjax.agents import config as sac_config
 
-  try:
-    env = envs_mjx.make(args.task, method=args.method, **env_overrides)
+  try:  # the configs first: building the env takes seconds
+    envs_mjx.default_config(args.task, method=args.method, **env_overrides)
     sac = sac_config.get_config(args.preset, **sac_overrides)
-  except (ValueError, TypeError) as e:
+    check_devices(args.num_envs, sac, jax.device_count())
+    env = envs_mjx.make(args.task, method=args.method, **env_overrides)
+  except ValueError as e:
     return _error(str(e))
   ctrl = env.config.controller
   if args.relative:

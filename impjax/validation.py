@@ -99,13 +99,16 @@ def sequence_of(kind: Kind, length: int | None = None, non_empty: bool = False) 
   return Kind("sequence", what, ok)
 
 
-def ordered_pair(kind: Kind = FINITE) -> Kind:
-  """``[lo, hi]`` with ``lo <= hi`` (a randomisation range)."""
+def ordered_pair(kind: Kind = FINITE, strict: bool = False) -> Kind:
+  """``[lo, hi]`` with ``lo <= hi`` (``lo < hi`` if ``strict``): a range."""
+  rel = "<" if strict else "<="
 
   def ok(v: Any) -> bool:
-    return _seq(v) and len(v) == 2 and all(kind.ok(x) for x in v) and v[0] <= v[1]
+    if not (_seq(v) and len(v) == 2 and all(kind.ok(x) for x in v)):
+      return False
+    return v[0] < v[1] if strict else v[0] <= v[1]
 
-  return Kind("pair", f"a pair [lo, hi] with lo <= hi, each {kind.describe}", ok)
+  return Kind("pair", f"a pair [lo, hi] with lo {rel} hi, each {kind.describe}", ok)
 
 
 def box(dim: int) -> Kind:
