@@ -14,6 +14,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
+import zlib
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -34,29 +37,149 @@ def latest_step(run_dir: str, kind: str = "checkpoints") -> int | None:
   return steps[-1] if steps else None
 
 
+class CheckpointWriteError(OSError):
+  """A checkpoint could not be written (disk full, permissions, ...); older ones are intact."""
+
+
+class CheckpointReadError(ValueError):
+  """A checkpoint is truncated, corrupted or does not fit the tree it is restored into."""
+
+
+MANIFEST = "impjax_manifest.json"
+# Names of unfinished saves: a process killed mid-save leaves one behind; the next save removes
+# it, and `_steps` never lists it.
+_PARTIAL = (".partial-", ".old-")
+
+
 def save_tree(run_dir: str, kind: str, step: int, tree: Any, keep: int = KEEP) -> str:
-  """Saves ``tree`` under ``run_dir/kind/step`` atomically; prunes all but the last ``keep``."""
+  """Saves ``tree`` under ``run_dir/kind/step`` atomically; prunes all but the last ``keep``.
+
+  The tree is written to a hidden folder beside the final one, with a manifest of every file's
+  size and CRC, then renamed into place: a crash or a full disk mid-save leaves the earlier
+  checkpoints as they were, and a checkpoint folder that exists is complete. Failures raise
+  `CheckpointWriteError` (an OSError) after removing the partial folder.
+  """
   folder = os.path.abspath(os.path.join(run_dir, kind))
   os.makedirs(folder, exist_ok=True)
+  _remove_partials(folder)
   path = os.path.join(folder, str(step))
-  if os.path.exists(path):
-    shutil.rmtree(path)
-  checkpointer = ocp.StandardCheckpointer()
-  checkpointer.save(path, _fill_empty(jax.device_get(tree)))
-  checkpointer.wait_until_finished()
+  tmp = os.path.join(folder, f".partial-{step}-{os.getpid()}")
+  try:
+    _write(tmp, _fill_empty(jax.device_get(tree)))
+    _write_manifest(tmp)
+    if os.path.exists(path):  # re-saving a step (a resumed run reaching it again)
+      old = os.path.join(folder, f".old-{step}-{os.getpid()}")
+      os.replace(path, old)
+      os.replace(tmp, path)
+      shutil.rmtree(old, ignore_errors=True)
+    else:
+      os.replace(tmp, path)
+  except Exception as e:
+    shutil.rmtree(tmp, ignore_errors=True)
+    why = e.strerror if isinstance(e, OSError) and e.strerror else str(e).splitlines()[0]
+    err = CheckpointWriteError(getattr(e, "errno", None), f"could not write {path}: {why}")
+    raise err from e
   for old in _steps(folder)[:-keep]:
     shutil.rmtree(os.path.join(folder, str(old)), ignore_errors=True)
   return path
 
 
+def _write(path: str, tree: Any) -> None:
+  """The writer (orbax); tests replace it to simulate a full disk."""
+  checkpointer = ocp.StandardCheckpointer()
+  checkpointer.save(path, tree)
+  checkpointer.wait_until_finished()
+
+
+def _remove_partials(folder: str) -> None:
+  for name in os.listdir(folder):
+    if name.startswith(_PARTIAL) or "orbax-checkpoint-tmp" in name:
+      shutil.rmtree(os.path.join(folder, name), ignore_errors=True)
+
+
+def _files(path: str) -> list[str]:
+  out = []
+  for root, _, names in os.walk(path):
+    out += [os.path.relpath(os.path.join(root, n), path) for n in names if n != MANIFEST]
+  return sorted(out)
+
+
+def _crc(path: str) -> int:
+  crc = 0
+  with open(path, "rb") as f:
+    while chunk := f.read(1 << 22):
+      crc = zlib.crc32(chunk, crc)
+  return crc
+
+
+def _write_manifest(path: str) -> None:
+  files = {
+    n: [os.path.getsize(os.path.join(path, n)), _crc(os.path.join(path, n))] for n in _files(path)
+  }
+  with open(os.path.join(path, MANIFEST), "w") as f:
+    json.dump(files, f)
+
+
+def verify(path: str) -> None:
+  """Raises `CheckpointReadError` if a file of the checkpoint at ``path`` is missing,
+  truncated or changed since it was saved (checkpoints older than the manifest: not checked)."""
+  manifest = os.path.join(path, MANIFEST)
+  if not os.path.exists(manifest):
+    return
+  try:
+    with open(manifest) as f:
+      files = json.load(f)
+  except (OSError, ValueError) as e:
+    raise CheckpointReadError(f"{path}: unreadable manifest ({e})") from None
+  for name, (size, crc) in files.items():
+    full = os.path.join(path, name)
+    if not os.path.exists(full):
+      raise CheckpointReadError(f"{path}: {name} is missing")
+    if os.path.getsize(full) != size:
+      raise CheckpointReadError(
+        f"{path}: {name} is truncated ({os.path.getsize(full)} of {size} bytes)"
+      )
+    if _crc(full) != crc:
+      raise CheckpointReadError(f"{path}: {name} is corrupted (checksum mismatch)")
+
+
 def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
   """Restores the tree saved at ``step`` with the structure, shapes and dtypes of ``like``."""
   path = os.path.abspath(os.path.join(run_dir, kind, str(step)))
+  verify(path)
   like = jax.device_get(like)
   target = jax.tree.map(ocp.utils.to_shape_dtype_struct, _fill_empty(like))
-  restored = ocp.StandardCheckpointer().restore(path, target)
+  try:
+    restored = ocp.StandardCheckpointer().restore(path, target)
+  except Exception as e:  # orbax/tensorstore raise many types for a damaged folder
+    raise CheckpointReadError(f"{path}: {str(e).splitlines()[0][:200]}") from e
   # Zero-size leaves (e.g. MJX's empty actuator-activation arrays) were stored as placeholders.
   return jax.tree.map(lambda r, x: r if np.size(x) else np.asarray(x), restored, like)
+
+
+def restore_latest(
+  run_dir: str, kind: str, like: Any, on_skip: Callable[[int, Exception], None] | None = None
+) -> tuple[int, Any]:
+  """(step, tree) of the newest readable ``kind`` checkpoint; a damaged one is reported to
+  ``on_skip(step, error)`` and the one before it tried. Raises `CheckpointReadError` if none
+  is readable, FileNotFoundError if there is none."""
+  steps = _steps(os.path.join(run_dir, kind))
+  if not steps:
+    raise FileNotFoundError(f"{run_dir} has no {kind}/ checkpoint")
+  errors = []
+  for step in reversed(steps):
+    try:
+      return step, restore_tree(run_dir, kind, step, like)
+    except CheckpointReadError as e:
+      errors.append(f"{step}: {e}")
+      if on_skip is not None:
+        on_skip(step, e)
+  raise CheckpointReadError(f"{run_dir}: no readable {kind}/ checkpoint ({'; '.join(errors)})")
+
+
+def warn_skipped(step: int, error: Exception) -> None:
+  """The `restore_latest` report: one line on stderr."""
+  print(f"impjax: warning: skipping damaged checkpoint {step} ({error})", file=sys.stderr)
 
 
 def _fill_empty(tree: Any) -> Any:
@@ -72,8 +195,6 @@ def write_config(run_dir: str, config: dict) -> None:
 
 def read_config(run_dir: str) -> dict:
   """The run's config.json; FileNotFoundError / ValueError with one-line messages."""
-  if not os.path.isdir(run_dir):
-    raise FileNotFoundError(f"no run folder {run_dir}")
   path = os.path.join(run_dir, "config.json")
   if not os.path.exists(path):
     raise FileNotFoundError(f"{run_dir} is not a run folder (no config.json); train one first")
@@ -90,6 +211,8 @@ def read_config(run_dir: str) -> dict:
 def check_run(run_dir: str, kind: str = "params") -> tuple[dict, int]:
   """(config, latest ``kind`` step) of a run folder with saved parameters, checked before any
   env is built: a folder that is not a run, or a run without parameters, says so in one line."""
+  if not os.path.isdir(run_dir):
+    raise FileNotFoundError(f"no run folder {run_dir}")
   config = read_config(run_dir)
   for key in ("task", "method", "sac"):
     if key not in config:
@@ -123,7 +246,8 @@ def load_params(run_dir: str, kind: str = "params") -> RunParams:
   sac = sac_config.SACConfig(**_tuples(cfg["sac"]))
   networks = sac_train.make_networks(env, sac)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  return RunParams(env, networks, restore_tree(run_dir, kind, step, like), step, cfg)
+  step, params = restore_latest(run_dir, kind, like, on_skip=warn_skipped)
+  return RunParams(env, networks, params, step, cfg)
 
 
 def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):

@@ -35,6 +35,16 @@ class RunLogger:
 
 
 def read_metrics(run_dir: str) -> list[dict]:
+  """The records of metrics.jsonl; a last line cut short (the process was killed while writing
+  it) is dropped, since the resumed run writes that epoch again."""
   path = os.path.join(run_dir, "metrics.jsonl")
   with open(path) as f:
-    return [json.loads(line) for line in f if line.strip()]
+    lines = [line for line in f if line.strip()]
+  rows = []
+  for i, line in enumerate(lines):
+    try:
+      rows.append(json.loads(line))
+    except json.JSONDecodeError:
+      if i < len(lines) - 1:
+        raise
+  return rows

@@ -9,6 +9,7 @@ agent parameters (params/). ``--resume`` continues an interrupted run from its l
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -173,18 +174,20 @@ def run(args: argparse.Namespace) -> int:
 
     try:
       saved = checkpoint.read_config(out)
-      _saved_settings(saved)
     except (FileNotFoundError, ValueError) as e:
       return _error(str(e))
     run_cfg = saved
     if args.env_steps is not None:
-      if args.env_steps < saved["env_steps"]:
+      if args.env_steps < saved.get("env_steps", 0):
         return _error(
           f"--env-steps {args.env_steps} is below the run's {saved['env_steps']}; "
           "a resumed run can only be extended"
         )
       run_cfg = {**saved, "env_steps": args.env_steps}
+    if checkpoint.latest_step(out) is None:
+      return _error(f"{out} has no checkpoint to resume from")
     try:
+      _saved_settings(run_cfg)
       _, sac = build_configs({"env_overrides": {}, "sac_overrides": {}, **run_cfg})
     except ValueError as e:
       return _error(f"{out}/config.json: {e}")
@@ -257,6 +260,26 @@ class BestEval:
     return improved
 
 
+class _LazyLogger:
+  """The run's logs, opened at the first record: on resume only after `_supersede_rows` has
+  rewritten metrics.jsonl (a handle opened before would append to the replaced file)."""
+
+  def __init__(self, out: str):
+    self.out = out
+    self._logger = None
+
+  def log(self, env_steps: int, metrics: dict) -> None:
+    if self._logger is None:
+      from impjax.run_logging import RunLogger
+
+      self._logger = RunLogger(self.out)
+    self._logger.log(env_steps, metrics)
+
+  def close(self) -> None:
+    if self._logger is not None:
+      self._logger.close()
+
+
 def _logged_rows(out: str) -> list[dict]:
   """The run folder's metrics.jsonl records ([] before the first epoch)."""
   from impjax.run_logging import read_metrics
@@ -320,15 +343,11 @@ def _train(
   from impjax import checkpoint
   from impjax.agents import train as sac_train
   from impjax.metrics import reaches_target
-  from impjax.run_logging import RunLogger
   from impjax.startup import StartupTimer
 
   startup = StartupTimer(impjax.START_TIME)
-  restore = None
-  if resume:
-    restore = checkpoint.latest_step(out)
-    if restore is None:
-      return _error(f"{out} has no checkpoint to resume from")
+  if resume and checkpoint.latest_step(out) is None:
+    return _error(f"{out} has no checkpoint to resume from")
   startup.enter("build")
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   _, sac = build_configs(run_cfg)
@@ -347,15 +366,15 @@ def _train(
 
   total = run_cfg["env_steps"]
   # Wall-clock across resumes: `training/walltime` restarts with each process, so the log also
-  # gets `training/walltime_total`, continued from the checkpointed epoch's record.
-  logged = _supersede_rows(out, restore) if resume else []
-  walltime_offset = _walltime_at(logged, restore)
-  logger = RunLogger(out)
+  # gets `training/walltime_total`, continued from the checkpointed epoch's record (set when
+  # the checkpoint is restored: a damaged latest one falls back to the one before).
+  resumed = {"walltime_offset": 0.0}
+  logger = _LazyLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
   last = {"steps": 0}
   t_start = time.time()
 
-  best = BestEval(_best_success(logged))
+  best = BestEval()
 
   def status_fn(phase: str) -> None:
     if not startup.enter(phase):
@@ -380,7 +399,7 @@ def _train(
       best.update(metrics["eval/episode_success"])
     metrics = {
       **metrics,
-      "training/walltime_total": walltime_offset + metrics.get("training/walltime", 0.0),
+      "training/walltime_total": resumed["walltime_offset"] + metrics.get("training/walltime", 0.0),
     }
     logger.log(env_steps, metrics)
     bar.update(env_steps - last["steps"])
@@ -410,7 +429,12 @@ def _train(
     checkpoint.save_tree(out, "checkpoints", epoch, {"state": state, "env_steps": env_steps})
 
   def restore_fn(like):
-    tree = checkpoint.restore_tree(out, "checkpoints", restore, {"state": like, "env_steps": 0})
+    epoch, tree = checkpoint.restore_latest(
+      out, "checkpoints", {"state": like, "env_steps": 0}, on_skip=checkpoint.warn_skipped
+    )
+    logged = _supersede_rows(out, epoch)
+    resumed["walltime_offset"] = _walltime_at(logged, epoch)
+    best.best = _best_success(logged)
     return tree["state"], int(tree["env_steps"])
 
   try:
@@ -435,9 +459,30 @@ def _train(
         else None
       ),
     )
+  except checkpoint.CheckpointReadError as e:
+    bar.close()
+    logger.close()
+    return _error(f"cannot resume: {e}")
+  except OSError as e:  # a full disk, while checkpointing or logging
+    bar.close()
+    with contextlib.suppress(OSError):
+      logger.close()
+    kept = checkpoint.latest_step(out)
+    print(
+      f"impjax train: stopped: {e}. "
+      + (
+        f"The checkpoints up to epoch {kept} are intact: free some space, then continue with "
+        f"impjax train --out {out} --resume"
+        if kept is not None
+        else "No checkpoint was written yet."
+      ),
+      file=sys.stderr,
+    )
+    return 1
   except sac_train.NonFiniteLossError as e:
     bar.close()
-    checkpoint.save_tree(out, "params", e.epoch, e.params)
+    with contextlib.suppress(OSError):
+      checkpoint.save_tree(out, "params", e.epoch, e.params)
     logger.close()
     print(
       f"impjax train: stopped: {e}. Saved the last good parameters to {out}/params/{e.epoch}. "

@@ -46,10 +46,11 @@ def test_resume_can_extend_but_not_shorten_a_run(tmp_path):
   checkpoint.write_config(str(run), {"task": "lift", "env_steps": 1000})
   out = _impjax("train", "--out", str(run), "--resume", "--env-steps", "500")
   assert out.returncode == 2 and "can only be extended" in out.stderr
-  # Extending: the new total is written before training looks for a checkpoint (none here).
+  # Extending: checked before anything is written, so a resume that cannot go ahead (no
+  # checkpoint here) leaves config.json as it was.
   out = _impjax("train", "--out", str(run), "--resume", "--env-steps", "2000", timeout=600)
   assert out.returncode == 2 and "no checkpoint to resume from" in out.stderr
-  assert checkpoint.read_config(str(run))["env_steps"] == 2000
+  assert checkpoint.read_config(str(run))["env_steps"] == 1000
 
 
 def test_walltime_continues_across_resume(tmp_path):
