@@ -50,6 +50,7 @@ TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 HOME_QPOS = np.array([0.0, np.pi / 16, 0.0, -np.pi / 2 - np.pi / 3, 0.0, np.pi - 0.2, np.pi / 4])
 FINGER_OPEN = 0.04
 BACKENDS = ("mjx", "c")
+MAX_SUBSTEPS = 1000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +96,11 @@ class TaskConfig:
     if abs(n_sub - round(n_sub)) > 1e-6 or n_sub < 1:
       raise ValueError(
         f"control_dt ({self.control_dt}) must be a whole multiple of sim_dt ({self.sim_dt})"
+      )
+    if n_sub > MAX_SUBSTEPS:  # a typo'd sim_dt would otherwise compile a scan this long
+      raise ValueError(
+        f"control_dt / sim_dt = {n_sub:.0f} physics substeps per control step; at most "
+        f"{MAX_SUBSTEPS}: raise sim_dt"
       )
     # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
     k_max = self.controller.k_max

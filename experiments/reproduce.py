@@ -177,8 +177,11 @@ def run(args: argparse.Namespace) -> int:
   from impjax.agents import config as sac_config
 
   try:  # before any training: a bad --env would otherwise end the run with a traceback
+    if "method" in env_overrides:
+      raise ValueError("method=... is not an env option here: use --methods")
     for task in tasks:
-      envs_mjx.default_config(task, **env_overrides)
+      for method in methods:
+        envs_mjx.default_config(task, method=method, **env_overrides)
   except (ValueError, TypeError) as e:
     return _error(f"--env: {e}")
   try:

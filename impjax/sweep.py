@@ -127,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
       f"method {args.method!r} has no adaptive controller, so beta/gamma change nothing; "
       "sweep imp-hrl or case1"
     )
+  if "method" in env_overrides:
+    return _error("--env method=... is not an env option here: use --method")
   for key in ("beta", "gamma", "adaptive"):
     if key in env_overrides:
       return _error(f"--env {key}=... conflicts with the sweep; use --beta/--gamma")

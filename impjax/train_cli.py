@@ -118,6 +118,8 @@ def build_configs(run_cfg: dict) -> tuple[Any, Any]:
   import envs_mjx
   from impjax.agents import config as sac_config
 
+  if "method" in run_cfg["env_overrides"]:
+    raise ValueError("--env method=... is not an env option here: use --method")
   if run_cfg["preset"] not in sac_config.PRESETS:  # before the env: the cheaper message first
     raise ValueError(
       f"unknown SAC preset {run_cfg['preset']!r}; valid: {sorted(sac_config.PRESETS)}"
