@@ -189,8 +189,11 @@ def _fill_empty(tree: Any) -> Any:
 
 def write_config(run_dir: str, config: dict) -> None:
   os.makedirs(run_dir, exist_ok=True)
-  with open(os.path.join(run_dir, "config.json"), "w") as f:
+  path = os.path.join(run_dir, "config.json")
+  # Written beside, then renamed: a kill mid-write leaves the old config, never half of one.
+  with open(path + ".tmp", "w") as f:
     json.dump(config, f, indent=2, default=str)
+  os.replace(path + ".tmp", path)
 
 
 def read_config(run_dir: str) -> dict:
