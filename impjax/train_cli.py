@@ -1,20 +1,24 @@
 """``impjax train``: train IMP-HRL, MAPLE or an ablation on a task, with logs and checkpoints.
 
-Bare ``impjax train`` runs the small CPU default (Lift, IMP-HRL, 32 envs, a few minutes) that
-the README's first command uses. Everything lands in the run folder (``--out``): config.json,
-metrics.jsonl, TensorBoard logs (tb/), full-state checkpoints at every eval (checkpoints/) and
+Bare ``impjax train`` runs the small CPU default (Door, IMP-HRL, 32 envs, stop at 95 % eval
+success) that the README's first command uses. Everything lands in the run folder (``--out``):
+config.json, metrics.jsonl, TensorBoard logs (tb/), full-state checkpoints at every eval (checkpoints/) and
 agent parameters (params/). ``--resume`` continues an interrupted run from its last checkpoint.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import sys
 import time
+from typing import Any
+
+from impjax import validation as v
 
 # The README's main command: Door (it learns on every seed within minutes on 2 cores), the
 # device's preset (`cpu` on a CPU), stop at 95 % eval success or after 200k env steps.
@@ -125,26 +129,112 @@ def _error(msg: str) -> int:
   return 2
 
 
+# What each run setting allows; flags in UNSET are None when not given.
+RUN_CHECKS: dict[str, v.Kind] = {
+  "num_envs": v.POSITIVE_INT,
+  "seed": v.SEED,
+  "env_steps": v.POSITIVE_INT,
+  "eval_every": v.POSITIVE_INT,
+  "eval_every_steps": v.POSITIVE_INT,
+  "eval_envs": v.POSITIVE_INT,
+  "beta": v.NON_NEGATIVE,
+  "gamma": v.NON_NEGATIVE,
+  "stop_at_success": v.PROBABILITY,
+  # 0 is valid: stop after the first epoch (startup benchmarks use it).
+  "time_limit": v.NON_NEGATIVE,
+}
+UNSET = (
+  "env_steps",
+  "eval_every",
+  "eval_every_steps",
+  "beta",
+  "gamma",
+  "stop_at_success",
+  "time_limit",
+)
+
+
+def build_configs(run_cfg: dict) -> tuple[Any, Any]:
+  """(TaskConfig, SACConfig) of a run's settings, checked; builds no env and starts no JAX."""
+  import envs_mjx
+  from impjax.agents import config as sac_config
+
+  if "method" in run_cfg["env_overrides"]:
+    raise ValueError("--env method=... is not an env option here: use --method")
+  if run_cfg["preset"] != "auto" and run_cfg["preset"] not in sac_config.PRESETS:
+    # Before the env: the cheaper message first.
+    raise ValueError(
+      f"unknown SAC preset {run_cfg['preset']!r}; valid: auto, {', '.join(sac_config.PRESETS)}"
+    )
+  env_cfg = envs_mjx.default_config(
+    run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"]
+  )
+  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
+  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
+    # A short run should not spend its whole budget prefilling: cap it at a tenth.
+    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  return env_cfg, sac
+
+
+def check_devices(num_envs: int, sac: Any, device_count: int) -> None:
+  """Envs, batch and replay are split over devices: each must split evenly (before any work)."""
+  v.check_divisible(
+    {
+      "--num-envs": num_envs,
+      "batch_size": sac.batch_size,
+      "replay_capacity": sac.replay_capacity,
+    },
+    device_count,
+  )
+  if sac.replay_capacity < num_envs:
+    raise ValueError(
+      f"replay_capacity={sac.replay_capacity} is below --num-envs {num_envs}; raise it"
+    )
+
+
+def _saved_settings(saved: dict) -> None:
+  """A resumed run's config.json must still describe a valid run (it may have been edited)."""
+  missing = [k for k in ("task", "method", "preset", "num_envs", "env_steps") if k not in saved]
+  if missing:
+    raise ValueError(f"config.json lacks {', '.join(missing)}: not a run made by impjax train")
+  for key in ("num_envs", "env_steps", "eval_every", "eval_envs", "seed"):
+    if saved.get(key) is not None:
+      RUN_CHECKS[key].check(f"config.json {key}", saved[key])
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
 
   out = args.out or os.path.join("runs", f"{args.task}-{args.method}-s{args.seed}")
+  # Everything is checked before a folder is made or JAX starts.
+  try:
+    v.check_args(args, RUN_CHECKS, skip_none=UNSET)
+    if os.path.exists(out) and not os.path.isdir(out):
+      raise ValueError(f"--out {out} is a file, not a folder")
+  except ValueError as e:
+    return _error(str(e))
   if args.resume:
     from impjax import checkpoint
 
     try:
       saved = checkpoint.read_config(out)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, ValueError) as e:
       return _error(str(e))
     run_cfg = saved
     if args.env_steps is not None:
-      if args.env_steps < saved["env_steps"]:
+      if args.env_steps < saved.get("env_steps", 0):
         return _error(
           f"--env-steps {args.env_steps} is below the run's {saved['env_steps']}; "
           "a resumed run can only be extended"
         )
       run_cfg = {**saved, "env_steps": args.env_steps}
-      checkpoint.write_config(out, run_cfg)
+    if checkpoint.latest_step(out) is None:
+      return _error(f"{out} has no checkpoint to resume from")
+    try:
+      _saved_settings(run_cfg)
+      _, sac = build_configs({"env_overrides": {}, "sac_overrides": {}, **run_cfg})
+    except ValueError as e:
+      return _error(f"{out}/config.json: {e}")
   else:
     try:
       get_method(args.method)
@@ -154,27 +244,34 @@ def run(args: argparse.Namespace) -> int:
       if args.gamma is not None:
         env_overrides["gamma"] = args.gamma
       sac_overrides = _parse_kv(args.sac, "SAC")
+      run_cfg = dict(
+        task=args.task,
+        method=args.method,
+        preset=args.preset,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
+        eval_every=args.eval_every,
+        eval_every_steps=args.eval_every_steps,
+        eval_envs=args.eval_envs,
+        env_overrides=env_overrides,
+        sac_overrides=sac_overrides,
+      )
+      _, sac = build_configs(run_cfg)
     except ValueError as e:
       return _error(str(e))
     if os.path.exists(os.path.join(out, "config.json")):
       return _error(f"{out} already holds a run: pass --resume to continue it, or another --out")
-    run_cfg = dict(
-      task=args.task,
-      method=args.method,
-      preset=args.preset,
-      num_envs=args.num_envs,
-      seed=args.seed,
-      env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
-      eval_every=args.eval_every,
-      eval_every_steps=args.eval_every_steps,
-      eval_envs=args.eval_envs,
-      env_overrides=env_overrides,
-      sac_overrides=sac_overrides,
-    )
-  if args.distributed:
-    import jax
+  import jax
 
+  if args.distributed:
     jax.distributed.initialize()
+  try:
+    check_devices(run_cfg["num_envs"], sac, jax.device_count())
+  except ValueError as e:
+    return _error(str(e))
+  if args.resume and args.env_steps is not None:
+    checkpoint.write_config(out, run_cfg)
   try:
     return _train(
       run_cfg,
@@ -206,6 +303,26 @@ class BestEval:
   def take_improvement(self) -> bool:
     improved, self._improved = self._improved, False
     return improved
+
+
+class _LazyLogger:
+  """The run's logs, opened at the first record: on resume only after `_supersede_rows` has
+  rewritten metrics.jsonl (a handle opened before would append to the replaced file)."""
+
+  def __init__(self, out: str):
+    self.out = out
+    self._logger = None
+
+  def log(self, env_steps: int, metrics: dict) -> None:
+    if self._logger is None:
+      from impjax.run_logging import RunLogger
+
+      self._logger = RunLogger(self.out)
+    self._logger.log(env_steps, metrics)
+
+  def close(self) -> None:
+    if self._logger is not None:
+      self._logger.close()
 
 
 def _logged_rows(out: str) -> list[dict]:
@@ -272,21 +389,14 @@ def _train(
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
   from impjax.metrics import reaches_target
-  from impjax.run_logging import RunLogger
   from impjax.startup import StartupTimer
 
   startup = StartupTimer(impjax.START_TIME)
-  restore = None
-  if resume:
-    restore = checkpoint.latest_step(out)
-    if restore is None:
-      return _error(f"{out} has no checkpoint to resume from")
+  if resume and checkpoint.latest_step(out) is None:
+    return _error(f"{out} has no checkpoint to resume from")
   startup.enter("build")
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
-  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
-  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
-    # A short run should not spend its whole budget prefilling: cap it at a tenth.
-    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  _, sac = build_configs(run_cfg)
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
@@ -308,15 +418,15 @@ def _train(
 
   total = run_cfg["env_steps"]
   # Wall-clock across resumes: `training/walltime` restarts with each process, so the log also
-  # gets `training/walltime_total`, continued from the checkpointed epoch's record.
-  logged = _supersede_rows(out, restore) if resume else []
-  walltime_offset = _walltime_at(logged, restore)
-  logger = RunLogger(out)
+  # gets `training/walltime_total`, continued from the checkpointed epoch's record (set when
+  # the checkpoint is restored: a damaged latest one falls back to the one before).
+  resumed = {"walltime_offset": 0.0}
+  logger = _LazyLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
   last = {"steps": 0}
   t_start = time.time()
 
-  best = BestEval(_best_success(logged))
+  best = BestEval()
 
   def status_fn(phase: str) -> None:
     if not startup.enter(phase):
@@ -341,7 +451,7 @@ def _train(
       best.update(metrics["eval/episode_success"])
     metrics = {
       **metrics,
-      "training/walltime_total": walltime_offset + metrics.get("training/walltime", 0.0),
+      "training/walltime_total": resumed["walltime_offset"] + metrics.get("training/walltime", 0.0),
     }
     logger.log(env_steps, metrics)
     bar.update(env_steps - last["steps"])
@@ -371,7 +481,12 @@ def _train(
     checkpoint.save_tree(out, "checkpoints", epoch, {"state": state, "env_steps": env_steps})
 
   def restore_fn(like):
-    tree = checkpoint.restore_tree(out, "checkpoints", restore, {"state": like, "env_steps": 0})
+    epoch, tree = checkpoint.restore_latest(
+      out, "checkpoints", {"state": like, "env_steps": 0}, on_skip=checkpoint.warn_skipped
+    )
+    logged = _supersede_rows(out, epoch)
+    resumed["walltime_offset"] = _walltime_at(logged, epoch)
+    best.best = _best_success(logged)
     return tree["state"], int(tree["env_steps"])
 
   try:
@@ -396,9 +511,30 @@ def _train(
         else None
       ),
     )
+  except checkpoint.CheckpointReadError as e:
+    bar.close()
+    logger.close()
+    return _error(f"cannot resume: {e}")
+  except OSError as e:  # a full disk, while checkpointing or logging
+    bar.close()
+    with contextlib.suppress(OSError):
+      logger.close()
+    kept = checkpoint.latest_step(out)
+    print(
+      f"impjax train: stopped: {e}. "
+      + (
+        f"The checkpoints up to epoch {kept} are intact: free some space, then continue with "
+        f"impjax train --out {out} --resume"
+        if kept is not None
+        else "No checkpoint was written yet."
+      ),
+      file=sys.stderr,
+    )
+    return 1
   except sac_train.NonFiniteLossError as e:
     bar.close()
-    checkpoint.save_tree(out, "params", e.epoch, e.params)
+    with contextlib.suppress(OSError):
+      checkpoint.save_tree(out, "params", e.epoch, e.params)
     logger.close()
     print(
       f"impjax train: stopped: {e}. Saved the last good parameters to {out}/params/{e.epoch}. "
