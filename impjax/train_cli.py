@@ -3,7 +3,8 @@
 Bare ``impjax train`` runs the small CPU default (Door, IMP-HRL, 32 envs, stop at 95 % eval
 success) that the README's first command uses. Everything lands in the run folder (``--out``):
 config.json, metrics.jsonl, TensorBoard logs (tb/), full-state checkpoints at every eval
-(checkpoints/) and agent parameters (params/). ``--resume`` continues an interrupted run from its last checkpoint.
+(checkpoints/) and agent parameters (params/). ``--resume`` continues an interrupted run from
+its last checkpoint.
 """
 
 from __future__ import annotations
