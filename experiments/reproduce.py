@@ -149,7 +149,7 @@ RUN_CHECKS: dict[str, v.Kind] = {
   "time_limit": v.NON_NEGATIVE,
   "success_target": v.PROBABILITY,
 }
-UNSET = ("time_limit", "success_target")
+UNSET = ("time_limit", "success_target", "eval_every")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
   from impjax.train_cli import _parse_kv, check_devices
 
   try:
-    v.check_args(args, RUN_CHECKS)
+    v.check_args(args, RUN_CHECKS, skip_none=("eval_every",))
     betas = parse_grid(args.beta, "beta")
     gammas = parse_grid(args.gamma, "gamma")
     for what, values in (("beta", betas), ("gamma", gammas)):

@@ -33,12 +33,6 @@ DEFAULTS = dict(
 )
 
 
-def _fraction_or_none(text: str) -> float | None:
-  if text.strip().lower() == "none":
-    return None
-  return float(text)
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--task", default=DEFAULTS["task"], help="lift | door | wipe | cleanup")
   p.add_argument(
@@ -92,11 +86,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   )
   p.add_argument(
     "--stop-at-success",
-    type=_fraction_or_none,
+    type=float,
     default=DEFAULTS["stop_at_success"],
     metavar="FRACTION",
     help="stop once an eval's success rate reaches FRACTION "
-    f"(default {DEFAULTS['stop_at_success']}; 'none': train the whole --env-steps budget)",
+    f"(default {DEFAULTS['stop_at_success']})",
+  )
+  p.add_argument(
+    "--no-stop-at-success",
+    dest="stop_at_success",
+    action="store_const",
+    const=None,
+    help="train the whole --env-steps budget whatever the eval success",
   )
   p.add_argument(
     "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"

@@ -85,7 +85,7 @@ API_CASES = [
   ("sac", {"policy_learning_rate": -1e-3}, "policy_learning_rate must be a positive finite"),
   ("sac", {"policy_hidden_layer_sizes": 256}, "policy_hidden_layer_sizes must be a list"),
   ("sac", {"max_alpha": 0}, r"max_alpha must be positive \(or None for no cap\), got 0"),
-  ("sac", {"entropy_schedule_epochs": -1}, "entropy_schedule_epochs must be an integer >= 0"),
+  ("sac", {"entropy_schedule_env_steps": -1}, "entropy_schedule_env_steps must be an integer >= 0"),
   ("sac", {"terminals_all_false": "yes"}, "terminals_all_false must be true or false"),
   ("fit", {"control_dt": -1.0}, "control_dt must be a positive finite number, got -1.0"),
   ("fit", {"smooth": 2}, "smooth must be an odd window >= 1, got 2"),
@@ -109,7 +109,7 @@ def test_edges_of_the_ranges_are_valid():
   )
   envs_mjx.default_config("lift", table_friction=[0.7, 0.7], xyz_bounds=[[0, 0, 0.9], [0, 0, 1]])
   sac_config.get_config(discount=1, tau=1, prefill_env_steps=0, rollout_steps_per_env=None)
-  sac_config.get_config(max_grad_norm=None, target_entropy_p=None, entropy_schedule_epochs=0)
+  sac_config.get_config(max_grad_norm=None, target_entropy_p=None, entropy_schedule_env_steps=0)
 
 
 # ---- the property test: bad values for every option of every verb ----------------------------

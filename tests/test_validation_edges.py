@@ -20,7 +20,7 @@ def test_a_run_with_every_option_at_an_edge_of_its_range(tmp_path, capsys):
     argv += ["--env", kv]
   for kv in (
     "discount=1", "tau=1", "prefill_env_steps=0", "num_chunks=1", "rollout_steps_per_env=1",
-    "updates_per_epoch=1", "batch_size=1", "replay_capacity=1", "entropy_schedule_epochs=0",
+    "updates_per_epoch=1", "batch_size=1", "replay_capacity=1", "entropy_schedule_env_steps=0",
     "policy_hidden_layer_sizes=[8]", "q_hidden_layer_sizes=[8]",
   ):  # fmt: skip
     argv += ["--sac", kv]

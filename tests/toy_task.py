@@ -22,7 +22,7 @@ SAC = [
   "updates_per_epoch=8",
   "num_chunks=2",
   "prefill_env_steps=256",
-  "entropy_schedule_epochs=2",
+  "entropy_schedule_env_steps=128",
 ]
 NUM_ENVS = 16
 PREFILL = 256
