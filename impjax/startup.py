@@ -60,8 +60,15 @@ class StartupTimer:
       )
     for (name, t, stats), (_, t_next, stats_next) in zip(marks, marks[1:], strict=False):
       rows.append(_row(name, t, t_next, stats, stats_next))
+    # The first training epoch ends where the phase after "epoch 1" begins (an eval, or the
+    # training that follows it).
+    names = [m[0] for m in marks]
+    first_epoch = None
+    if "epoch 1" in names:
+      first_epoch = marks[names.index("epoch 1") + 1][1] - self.t0
     return {
       "total_s": end_t - self.t0,
+      "first_epoch_s": first_epoch,
       "phases": rows,
       "cache_dir": _compile_cache.active_cache_dir(),
       "summary": end_stats.summary(),

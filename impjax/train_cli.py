@@ -440,15 +440,11 @@ def _train(
       return
     bar.set_description("training")
     info = startup.breakdown()
-    info["first_epoch_s"] = first_epoch.get("s")
     with open(os.path.join(out, "startup.json"), "w") as f:
       json.dump(info, f, indent=1)
     tqdm.write(startup.describe(), file=sys.stdout)
 
-  first_epoch: dict[str, float] = {}
-
   def progress_fn(env_steps: int, metrics: dict) -> None:
-    first_epoch.setdefault("s", time.time() - impjax.START_TIME)
     if "eval/episode_success" in metrics:
       best.update(metrics["eval/episode_success"])
     metrics = {
