@@ -1,0 +1,35 @@
+"""The start-up breakdown: phases, their XLA share, and where the first epoch ends."""
+
+from __future__ import annotations
+
+import pytest
+
+from impjax import _compile_cache, startup
+
+
+def test_breakdown_phases_and_first_epoch(monkeypatch):
+  clock = iter([10.0, 12.0, 15.0, 20.0, 26.0])  # build, init, epoch 1, eval, training
+  stats = iter(
+    [
+      _compile_cache.CompileStats(programs=1, compile_s=0.5),
+      _compile_cache.CompileStats(programs=3, compile_s=2.5, cache_hits=1),
+      _compile_cache.CompileStats(programs=4, compile_s=6.5, cache_hits=2),
+      _compile_cache.CompileStats(programs=5, compile_s=7.0, cache_hits=2),
+      _compile_cache.CompileStats(programs=5, compile_s=7.0, cache_hits=2),
+    ]
+  )
+  monkeypatch.setattr(startup.time, "time", lambda: next(clock))
+  monkeypatch.setattr(startup._compile_cache, "compile_stats", lambda: next(stats))
+  timer = startup.StartupTimer(t0=9.0)
+  for phase in ("build", "init", "init", "epoch 1", "eval", "training"):
+    timer.enter(phase)
+  assert timer.done and not timer.enter("eval")  # nothing after start-up counts
+  b = timer.breakdown()
+  rows = {r["phase"]: r for r in b["phases"]}
+  assert list(rows) == ["python + imports", "build", "init", "epoch 1", "eval"]
+  assert rows["init"]["seconds"] == pytest.approx(3.0)
+  assert rows["init"]["compile_s"] == pytest.approx(4.0) and rows["init"]["cache_hits"] == 1
+  assert rows["epoch 1"]["programs"] == 1
+  assert b["first_epoch_s"] == pytest.approx(20.0 - 9.0)  # where the eval began
+  assert b["total_s"] == pytest.approx(26.0 - 9.0)
+  assert "start-up 17.0 s" in timer.describe()
