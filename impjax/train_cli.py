@@ -98,6 +98,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   )
   p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
   p.add_argument(
+    "--profile",
+    default=None,
+    metavar="DIR",
+    help="write a jax.profiler trace of 2 epochs after the first to DIR/trace and the epoch's "
+    "time breakdown (device, host, eval, rollout and update chunks alone, recompiles) to "
+    "DIR/profile.json (impjax.agents.profile); blocks on every epoch",
+  )
+  p.add_argument(
     "--distributed",
     action="store_true",
     help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
@@ -183,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
       progress=not args.no_progress,
       stop_at_success=args.stop_at_success,
       time_limit_s=args.time_limit,
+      profile_dir=getattr(args, "profile", None),
     )
   except ValueError as e:
     return _error(str(e))
@@ -262,6 +271,7 @@ def _train(
   progress: bool,
   stop_at_success: float | None = None,
   time_limit_s: float | None = None,
+  profile_dir: str | None = None,
 ) -> int:
   import jax
   from tqdm import tqdm
@@ -390,6 +400,7 @@ def _train(
       restore_state_fn=restore_fn if resume else None,
       time_limit_s=time_limit_s,
       status_fn=status_fn,
+      profile_dir=profile_dir,
       stop_fn=(
         (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
         if stop_at_success is not None
@@ -413,6 +424,11 @@ def _train(
     return 130
   bar.close()
   logger.close()
+  if profile_dir is not None:
+    from impjax.agents import profile as profile_lib
+
+    print(profile_lib.format_breakdown(profile_lib.read_profile(profile_dir)))
+    print(f"profile: {profile_dir}/profile.json, trace in {profile_dir}/trace")
   success = metrics.get("eval/episode_success", math.nan)
   if metrics.get("training/stopped_early"):
     why = (

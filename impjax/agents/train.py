@@ -35,6 +35,7 @@ import optax
 from impjax.agents import acting, replay
 from impjax.agents import losses as losses_lib
 from impjax.agents import networks as networks_lib
+from impjax.agents import profile as profile_lib
 from impjax.agents.config import SACConfig, get_config
 from impjax.agents.types import PrimitiveEnv, Transition
 
@@ -336,6 +337,8 @@ def train(
   time_limit_s: float | None = None,
   stop_fn: Callable[[Metrics], bool] | None = None,
   status_fn: Callable[[str], None] | None = None,
+  profile_dir: str | None = None,
+  profile_trace_epochs: int = 2,
 ) -> tuple[Callable[..., Callable], AgentParams, Metrics]:
   """Trains hybrid SAC on `env`; returns `(make_policy, params, metrics)` (Brax style).
 
@@ -374,6 +377,11 @@ def train(
 
   `status_fn(phase)` is told when each start-up phase begins ("init", "prefill", "epoch 1",
   "eval", "training"), so a caller can say what the first, compiling minutes are spent on.
+
+  `profile_dir`: write a `jax.profiler` trace of `profile_trace_epochs` epochs after the first
+  to `profile_dir/trace` and a per-epoch breakdown (device, host, eval, checkpoint seconds,
+  recompiles, and the rollout and update chunks timed alone) to `profile_dir/profile.json`
+  (`impjax.agents.profile`). It blocks on every epoch, so the loop runs without overlap.
   """
   status = status_fn or (lambda phase: None)
   config = config or get_config()
@@ -477,10 +485,25 @@ def train(
     ts, stats = jax.lax.scan(rollout_body, ts, None, length=prefill_steps)
     return ts, sum_stats(stats)
 
+  def rollout_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return jax.lax.scan(rollout_body, ts, None, length=steps_per_chunk)
+
+  def update_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return jax.lax.scan(update_body, ts, None, length=updates_per_chunk)
+
+  def sample_chunk(ts: TrainingState) -> jax.Array:
+    # The update chunk's replay sampling alone (the sum keeps the gathers alive).
+    def body(key, _):
+      key, key_sample, _ = jax.random.split(key, 3)
+      rows = unflatten(replay.sample(ts.replay, device_key(key_sample), local_batch))
+      return key, sum(jnp.sum(x) for x in jax.tree.leaves(rows))
+
+    return jax.lax.scan(body, ts.key, None, length=updates_per_chunk)[1]
+
   def training_epoch(ts: TrainingState) -> tuple[TrainingState, Metrics]:
     def chunk(ts, _):
-      ts, stats = jax.lax.scan(rollout_body, ts, None, length=steps_per_chunk)
-      ts, metrics = jax.lax.scan(update_body, ts, None, length=updates_per_chunk)
+      ts, stats = rollout_chunk(ts)
+      ts, metrics = update_chunk(ts)
       return ts, (stats, metrics)
 
     ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
@@ -520,17 +543,23 @@ def train(
     status("prefill")
     ts, pstats = prefill_fn(ts)
     env_steps += prefill_env_steps
-    pstats = _host_metrics(jax.device_get(_unreplicate(pstats)), replicated)
+    pstats = _host_metrics(_unreplicate(jax.device_get(pstats)), replicated)
     prefill_metrics["prefill/transitions"] = pstats["transitions"]
   metrics: Metrics = dict(prefill_metrics)
-  last_good = _unreplicate(ts.learner).agent_params()
+  # Only the params are copied out (not the optimiser states): fewer device ops per epoch.
+  last_good = _unreplicate(ts.learner.agent_params())
+  prof = profile_lib.make_profiler(profile_dir, profile_trace_epochs)
 
   for epoch in range(start_epoch, num_epochs):
     if epoch == start_epoch:
       status(f"epoch {epoch + 1}")
     t0 = time.time()
+    prof.epoch_start(epoch - start_epoch)
     ts, m = epoch_fn(ts)
-    m = _host_metrics(jax.device_get(_unreplicate(m)), replicated)
+    prof.device_done((ts, m))
+    # One transfer of the replicated metrics, then the first device's row on the host (slicing
+    # on the device first would dispatch one op per metric).
+    m = _host_metrics(_unreplicate(jax.device_get(m)), replicated)
     epoch_time = time.time() - t0
     env_steps += env_steps_per_epoch
     episodes = m.pop("episodes")
@@ -570,24 +599,49 @@ def train(
         params=last_good,
         metrics=metrics,
       )
-    last_good = _unreplicate(ts.learner).agent_params()
+    last_good = _unreplicate(ts.learner.agent_params())
     timed_out = time_limit_s is not None and time.time() - start >= time_limit_s
     last = epoch == num_epochs - 1 or timed_out
     if eval_fn is not None and ((epoch + 1) % eval_every == 0 or last):
       status("eval")
-      metrics.update(eval_fn(last_good, epoch + 1))
+      with prof.span("eval"):
+        metrics.update(eval_fn(last_good, epoch + 1))
       if stop_fn is not None and stop_fn(metrics):
         last = True
     metrics["training/stopped_early"] = float(last and epoch != num_epochs - 1)
     if progress_fn is not None:
       progress_fn(env_steps, metrics)
     status("training")
-    if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
-      checkpoint_fn(epoch + 1, env_steps, last_good)
-    if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
-      state_checkpoint_fn(epoch + 1, env_steps, jax.device_get(ts))
+    with prof.span("checkpoint"):
+      if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
+        checkpoint_fn(epoch + 1, env_steps, last_good)
+      if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
+        state_checkpoint_fn(epoch + 1, env_steps, jax.device_get(ts))
+    prof.epoch_end()
     if last:
       break
+
+  if prof.enabled:
+    prof.finish(
+      {
+        "rollout_chunk": pmap(rep(rollout_chunk), donate_argnums=(0,)),
+        "update_chunk": pmap(rep(update_chunk), donate_argnums=(0,)),
+        "sample_chunk": pmap(rep(sample_chunk)),
+      },
+      ts,
+      dict(
+        num_envs=num_envs,
+        replicas=replicas,
+        num_chunks=config.num_chunks,
+        steps_per_chunk=steps_per_chunk,
+        updates_per_chunk=updates_per_chunk,
+        updates_per_epoch=updates_per_chunk * config.num_chunks,
+        batch_size=config.batch_size,
+        env_steps_per_epoch=env_steps_per_epoch * (replicas or 1),
+        replay_capacity=config.replay_capacity,
+        replay_row_size=row_size,
+      ),
+    )
 
   params = jax.device_get(last_good)
   return make_policy_factory(networks), params, metrics
