@@ -42,7 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--preset",
     default=DEFAULTS["preset"],
-    help="SAC preset: auto (cpu on a CPU, else fast) | cpu | fast | paper",
+    help="SAC preset: auto (cpu on a CPU, else fast) | cpu | fast | paper | massive "
+    "(thousands of envs on a GPU)",
   )
   p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
   p.add_argument("--seed", type=int, default=0)

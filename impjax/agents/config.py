@@ -1,4 +1,4 @@
-"""Hybrid SAC hyperparameters: one typed dataclass, two presets, defaults in one place.
+"""Hybrid SAC hyperparameters: one typed dataclass, its presets, defaults in one place.
 
 Epoch sizes count low-level control steps (env steps), as MAPLE does: per epoch the whole env
 batch advances `rollout_steps_per_env` control steps (or `env_steps_per_epoch / num_envs`),
@@ -137,7 +137,51 @@ def cpu() -> SACConfig:
   )
 
 
-PRESETS = {"paper": paper, "fast": fast, "cpu": cpu}
+def massive() -> SACConfig:
+  """Thousands of envs on one accelerator (1k-16k; `num_envs` stays a CLI choice).
+
+  The recipe the off-policy-at-scale anchors share (`reference/offpolicy_at_scale.md`): large
+  batches with several SGD steps per vector step, LayerNorm critics to stay stable at that
+  replay ratio, a large on-device replay, the update compiled once.
+
+  - batch 8192: FastSAC and PQL use 8192, ManiSkill3 SAC 4096, FastTD3 32,768. On an H100 the
+    256-wide update runs 699 SGD steps/s at 8192 against 223/s at 32,768 (3,689/s at 512), so
+    8192 keeps most of the samples/s of the largest batch at 3x the steps/s.
+  - 128 SGD steps per epoch (16 control steps per env) in 8 chunks: 8 SGD steps per vector
+    control step (FastSAC: 8 per env step, ManiSkill3: 10, FastTD3: 2-8). A transition here is
+    one primitive call of mean length L control steps, so an epoch stores about 16 N / L
+    transitions and samples 128 x 8192 rows: each transition is drawn about 65,536 L / N times
+    (L is a few control steps; with L = 4: 128x at 2,048 envs, 32x at 8,192). ManiSkill3 draws
+    each about 40x, FastSAC 8 x 8192 / envs = 16-64x. At 8192 rows 128 steps cost ~0.18 s on
+    an H100, below the rollout of 16 control steps x 2048 envs (at least 0.26 s: 20 substeps a
+    control step at the 2.5M physics steps/s measured at 16,384 envs).
+  - LayerNorm critics (`q_layer_norm`), as FastSAC and ManiSkill3 SAC.
+  - replay 4M rows (float32 rows of 2 observations + action + 2: about 1 GB at Lift's 63
+    entries): with L ~ 4, about 120 epochs of data at 8192 envs (ManiSkill3 keeps 100k rows at
+    1024 envs; MAPLE 1M).
+  - prefill 131,072 env steps (16 control steps at 8192 envs; about 4 batches of transitions at
+    L = 4), so the first updates do not resample a handful of transitions.
+  - the entropy schedule 500k env steps and eval every 65,536 env steps: the `fast` phase
+    (60k env steps) would end inside the prefill at thousands of envs; 500k is a few epochs past
+    it at 8192 envs and about the paper's 630k.
+  Kept from `fast`: 256-wide networks, Adam 3e-4, tau 5e-3, discount 0.99 (the anchors' lower
+  discount and C51 critics change the objective; not adopted unmeasured), no temperature cap.
+  bf16 is not used: the SGD step is float32 throughout.
+  """
+  return fast().replace(
+    q_layer_norm=True,
+    batch_size=8192,
+    updates_per_epoch=128,
+    num_chunks=8,
+    rollout_steps_per_env=16,
+    replay_capacity=4_000_000,
+    prefill_env_steps=131_072,
+    entropy_schedule_env_steps=500_000,
+    eval_every_env_steps=65_536,
+  )
+
+
+PRESETS = {"paper": paper, "fast": fast, "cpu": cpu, "massive": massive}
 DEFAULT_PRESET = "fast"
 
 
