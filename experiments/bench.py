@@ -24,6 +24,9 @@ Also reported: the "emitter guard", jitted kinematics of an 8-deep hinge chain: 
 XLA:CPU flag of :mod:`impjax._xla_flags` in effect, ~1 s without (see docs/benchmarks.md).
 
 ``impjax bench --task lift --num-envs 1,64,1024 [--json out.json] [--steps N] [--all]``
+
+``impjax bench --learner``: the SGD step over batch sizes and widths, and end-to-end training
+over ``--num-envs`` (:mod:`experiments.bench_learner`).
 """
 
 from __future__ import annotations
@@ -128,6 +131,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--timing-lock", default=None, help=argparse.SUPPRESS)
   parser.add_argument("--save-reset", type=pathlib.Path, default=None, help=argparse.SUPPRESS)
   parser.add_argument("--no-sac", action="store_true", help=argparse.SUPPRESS)
+  from experiments import bench_learner
+
+  bench_learner.add_arguments(parser)  # --learner and its flags
 
 
 # ---- device and timing helpers --------------------------------------------------------------
@@ -987,6 +993,10 @@ def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
 def run(args: argparse.Namespace) -> int:
   global TIMING_LOCK
   TIMING_LOCK = args.timing_lock
+  if getattr(args, "learner", False):
+    from experiments import bench_learner
+
+    return bench_learner.run(args)
   if args.jobs > 1:  # before anything starts JAX: the workers own the device
     from experiments import bench_jobs
 
