@@ -13,6 +13,17 @@
 #   entropy-phase  env steps until uniform-random calls put each task's first stage rewards in
 #                  the replay (experiments/entropy_phase.py), at 128 and 2,048 envs.
 #   bench          impjax bench on Lift at 4,096/16,384 envs with the MuJoCo C baseline.
+#   profile-128    where a training epoch's time goes (impjax train --profile): Lift at 128
+#                  envs with the learn-* settings (fast preset, 512 SGD steps, 16k prefill);
+#   profile-2048   the same at 2,048 envs with the massive preset; 'profile' runs both
+#                  (profile.json, the trace unless it is too large).
+#   learner        impjax bench --learner: the SGD step over batch 512..32,768 x widths
+#                  256/512/1024 on Lift's sizes (massive preset: LayerNorm critics).
+#   learner-train  impjax bench --learner: end-to-end training env steps/s at 1,024/4,096 envs.
+#   scaling-N      N = 128 | 512 | 2048 | 8192: Lift IMP-HRL, massive preset, 3 seeds as
+#                  replicas, 6 min of training with --stop-at-success: wall-clock and env
+#                  steps to the paper's success, scaling.json (experiments/scaling.py);
+#                  'scaling' runs all four sizes with 70 s each (a quick look only).
 # Every piece writes its logs and reproduce folders (results/, report) into one tarball.
 set -uo pipefail
 PIECE=${1:?piece}
@@ -63,6 +74,49 @@ case $PIECE in
   bench)
     python3 -m impjax.cli bench --task lift --num-envs 4096,16384 --no-primitive --repeats 2 \
       --steps 4 --json $W/bench-lift.json 2>&1 | tee $W/bench.log | tail -30 ;;
+  profile | profile-128 | profile-2048)
+    # Each run bounded by `timeout` so the piece fits a call; profile.json is written after
+    # the last epoch, the trace once its epochs are done.
+    if [ "$PIECE" != profile-2048 ]; then  # 8 epochs of 2,048 env steps, evals as learn-*
+      timeout 270 python3 -m impjax.cli train --task lift --num-envs 128 --preset fast \
+        --sac updates_per_epoch=512 --sac prefill_env_steps=16384 --env-steps 32768 \
+        --eval-envs 20 --stop-at-success none --no-progress --out $W/run-128 \
+        --profile $W/profile-128 >$W/profile-128.log 2>&1
+      tail -4 $W/profile-128.log
+    fi
+    if [ "$PIECE" != profile-128 ]; then  # 6 epochs of 32,768 env steps, an eval every 2
+      timeout 270 python3 -m impjax.cli train --task lift --num-envs 2048 --preset massive \
+        --sac prefill_env_steps=131072 \
+        --env-steps 327680 --eval-every 2 --eval-envs 20 --stop-at-success none --no-progress \
+        --out $W/run-2048 --profile $W/profile-2048 >$W/profile-2048.log 2>&1
+      tail -4 $W/profile-2048.log
+    fi
+    for d in $W/profile-*/trace; do  # keep the tarball small: drop a large trace's xplane
+      [ -d "$d" ] && [ "$(du -sm "$d" | cut -f1)" -gt 6 ] && find "$d" -name '*.xplane.pb' -delete
+      [ -d "$d" ] && [ "$(du -sm "$d" | cut -f1)" -gt 6 ] && rm -rf "$d" && echo "dropped $d (too large)"
+    done
+    rm -rf $W/run-*/params $W/run-*/best ;;
+  learner)
+    timeout 540 python3 -m impjax.cli bench --learner --task lift \
+      --batch-sizes 512,1024,2048,4096,8192,16384,32768 --widths 256,512,1024 --repeats 3 \
+      --json $W/learner.json 2>&1 | tee $W/learner.log | tail -30 ;;
+  learner-train)
+    timeout 540 python3 -m impjax.cli bench --learner --task lift --batch-sizes none \
+      --num-envs 1024,4096 --train-epochs 4 --json $W/learner-train.json 2>&1 \
+      | tee $W/learner-train.log | tail -12 ;;
+  scaling | scaling-128 | scaling-512 | scaling-2048 | scaling-8192)
+    if [ "$PIECE" = scaling ]; then sizes="128 512 2048 8192" limit=70; else
+      sizes=${PIECE#scaling-} limit=360; fi
+    for n in $sizes; do
+      python3 -m impjax.cli reproduce --tasks lift --methods imp-hrl --seeds 3 --num-envs $n \
+        --preset massive --env-steps 100000000 --stop-at-success --time-limit $limit \
+        --curve-episodes 20 --success-episodes 20 --force-episodes 20 --no-progress \
+        --out $W/scaling-$n >$W/scaling-$n.log 2>&1
+      tail -3 $W/scaling-$n.log
+    done
+    rm -rf $W/scaling-*/params
+    python3 -m experiments.scaling $W/scaling-* --device "$(head -1 $OUT/gpu.txt)" \
+      --json $W/scaling.json ;;
   *) echo "unknown piece $PIECE"; exit 2 ;;
 esac
 # Results without checkpoints (small), one tarball.
