@@ -81,14 +81,15 @@ case $PIECE in
       timeout 270 python3 -m impjax.cli train --task lift --num-envs 128 --preset fast \
         --sac updates_per_epoch=512 --sac prefill_env_steps=16384 --env-steps 32768 \
         --eval-envs 20 --stop-at-success none --no-progress --out $W/run-128 \
-        --profile $W/profile-128 >$W/profile-128.log 2>&1
+        --profile $W/profile-128 --profile-trace-epochs 1 >$W/profile-128.log 2>&1
       tail -4 $W/profile-128.log
     fi
     if [ "$PIECE" != profile-128 ]; then  # 6 epochs of 32,768 env steps, an eval every 2
       timeout 270 python3 -m impjax.cli train --task lift --num-envs 2048 --preset massive \
         --sac prefill_env_steps=131072 \
         --env-steps 327680 --eval-every 2 --eval-envs 20 --stop-at-success none --no-progress \
-        --out $W/run-2048 --profile $W/profile-2048 >$W/profile-2048.log 2>&1
+        --out $W/run-2048 --profile $W/profile-2048 --profile-trace-epochs 1 \
+        >$W/profile-2048.log 2>&1
       tail -4 $W/profile-2048.log
     fi
     for d in $W/profile-*/trace; do  # keep the tarball small: drop a large trace's xplane

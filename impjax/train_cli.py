@@ -107,6 +107,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     "DIR/profile.json (impjax.agents.profile); blocks on every epoch",
   )
   p.add_argument(
+    "--profile-trace-epochs",
+    type=int,
+    default=2,
+    metavar="N",
+    help="with --profile: epochs in the trace (default 2; 0: no trace). On a CPU an MJX "
+    "task's trace records every op of the physics loops: keep it 0 there (tens of GB)",
+  )
+  p.add_argument(
     "--distributed",
     action="store_true",
     help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
@@ -193,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
       stop_at_success=args.stop_at_success,
       time_limit_s=args.time_limit,
       profile_dir=getattr(args, "profile", None),
+      profile_trace_epochs=getattr(args, "profile_trace_epochs", 2),
     )
   except ValueError as e:
     return _error(str(e))
@@ -273,6 +282,7 @@ def _train(
   stop_at_success: float | None = None,
   time_limit_s: float | None = None,
   profile_dir: str | None = None,
+  profile_trace_epochs: int = 2,
 ) -> int:
   import jax
   from tqdm import tqdm
@@ -402,6 +412,7 @@ def _train(
       time_limit_s=time_limit_s,
       status_fn=status_fn,
       profile_dir=profile_dir,
+      profile_trace_epochs=profile_trace_epochs,
       stop_fn=(
         (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
         if stop_at_success is not None
@@ -429,7 +440,8 @@ def _train(
     from impjax.agents import profile as profile_lib
 
     print(profile_lib.format_breakdown(profile_lib.read_profile(profile_dir)))
-    print(f"profile: {profile_dir}/profile.json, trace in {profile_dir}/trace")
+    trace = f", trace in {profile_dir}/trace" if profile_trace_epochs > 0 else ""
+    print(f"profile: {profile_dir}/profile.json{trace}")
   success = metrics.get("eval/episode_success", math.nan)
   if metrics.get("training/stopped_early"):
     why = (
