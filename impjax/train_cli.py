@@ -41,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--preset",
     default=DEFAULTS["preset"],
-    help="SAC preset: auto (cpu on a CPU, else fast) | cpu | fast | paper",
+    help="SAC preset: auto (cpu on a CPU, else fast) | cpu | fast | paper | massive "
+    "(thousands of envs on a GPU)",
   )
   p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
   p.add_argument("--seed", type=int, default=0)
@@ -103,6 +104,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"
   )
   p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
+  p.add_argument(
+    "--profile",
+    default=None,
+    metavar="DIR",
+    help="write a jax.profiler trace of 2 epochs after the first to DIR/trace and the epoch's "
+    "time breakdown (device, host, eval, rollout and update chunks alone, recompiles) to "
+    "DIR/profile.json (impjax.agents.profile); blocks on every epoch",
+  )
+  p.add_argument(
+    "--profile-trace-epochs",
+    type=int,
+    default=2,
+    metavar="N",
+    help="with --profile: epochs in the trace (default 2; 0: no trace). On a CPU an MJX "
+    "task's trace records every op of the physics loops: keep it 0 there (tens of GB)",
+  )
   p.add_argument(
     "--distributed",
     action="store_true",
@@ -282,6 +299,8 @@ def run(args: argparse.Namespace) -> int:
       progress=not args.no_progress,
       stop_at_success=args.stop_at_success,
       time_limit_s=args.time_limit,
+      profile_dir=getattr(args, "profile", None),
+      profile_trace_epochs=getattr(args, "profile_trace_epochs", 2),
     )
   except ValueError as e:
     return _error(str(e))
@@ -381,6 +400,8 @@ def _train(
   progress: bool,
   stop_at_success: float | None = None,
   time_limit_s: float | None = None,
+  profile_dir: str | None = None,
+  profile_trace_epochs: int = 2,
 ) -> int:
   import jax
   from tqdm import tqdm
@@ -503,6 +524,8 @@ def _train(
       restore_state_fn=restore_fn if resume else None,
       time_limit_s=time_limit_s,
       status_fn=status_fn,
+      profile_dir=profile_dir,
+      profile_trace_epochs=profile_trace_epochs,
       stop_fn=(
         (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
         if stop_at_success is not None
@@ -547,6 +570,12 @@ def _train(
     return 130
   bar.close()
   logger.close()
+  if profile_dir is not None:
+    from impjax.agents import profile as profile_lib
+
+    print(profile_lib.format_breakdown(profile_lib.read_profile(profile_dir)))
+    trace = f", trace in {profile_dir}/trace" if profile_trace_epochs > 0 else ""
+    print(f"profile: {profile_dir}/profile.json{trace}")
   success = metrics.get("eval/episode_success", math.nan)
   if metrics.get("training/stopped_early"):
     why = (
