@@ -1,6 +1,6 @@
 """``impjax train``: train IMP-HRL, MAPLE or an ablation on a task, with logs and checkpoints.
 
-Bare ``impjax train`` runs the small CPU default (Door, IMP-HRL, 32 envs, stop at 95 % eval
+Bare ``impjax train`` runs the small CPU default (Door, IMP-HRL, 32 envs, stop at 90 % eval
 success) that the README's first command uses. Everything lands in the run folder (``--out``):
 config.json, metrics.jsonl, TensorBoard logs (tb/), full-state checkpoints at every eval
 (checkpoints/) and agent parameters (params/). ``--resume`` continues an interrupted run from
@@ -22,14 +22,14 @@ from typing import Any
 from impjax import validation as v
 
 # The README's main command: Door (it learns on every seed within minutes on 2 cores), the
-# device's preset (`cpu` on a CPU), stop at 95 % eval success or after 200k env steps.
+# device's preset (`cpu` on a CPU), stop at 90 % eval success or after 200k env steps.
 DEFAULTS = dict(
   task="door",
   method="imp-hrl",
   preset="auto",
   num_envs=32,
   env_steps=200_000,
-  stop_at_success=0.95,
+  stop_at_success=0.9,
 )
 
 
