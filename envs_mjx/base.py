@@ -19,6 +19,7 @@ import numpy as np
 from mujoco import mjx
 
 from envs_mjx import physics
+from envs_mjx.panda import ARM_JOINTS, FINGER_OPEN, HOME_QPOS, TORQUE_LIMIT  # noqa: F401 (re-exported)
 from impjax import affordance
 from impjax import validation as v
 from impjax.agents.types import State
@@ -44,11 +45,6 @@ from impjax.primitives import (
 )
 
 ASSET_DIR = os.path.dirname(__file__)
-ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
-TORQUE_LIMIT = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
-# robosuite's Panda initial posture: EE at about (-0.10, 0, 1.00), gripper pointing down.
-HOME_QPOS = np.array([0.0, np.pi / 16, 0.0, -np.pi / 2 - np.pi / 3, 0.0, np.pi - 0.2, np.pi / 4])
-FINGER_OPEN = 0.04
 BACKENDS = ("mjx", "c")
 MAX_SUBSTEPS = 1000
 
@@ -76,7 +72,7 @@ class TaskConfig:
   init_qpos_noise: float = 0.05  # rad, uniform per arm joint: moves the initial EE position
   max_qvel: float = 100.0  # beyond this the physics is declared unstable
   # Physics of control_step: "mjx" (MJX, any device) or "c" (MuJoCo C through jitted host
-  # callbacks, impjax.backend_c: faster on CPU from ~64 envs; no autodiff).
+  # callbacks, envs_mjx.backend_c: faster on CPU from ~64 envs; no autodiff).
   backend: str = "mjx"
   c_nthread: int = 1  # host threads of the "c" backend's callbacks
   controller: ControllerConfig = ControllerConfig()
@@ -222,7 +218,7 @@ class PandaPrimitiveEnv:
     self._post_init()
     self._c_physics = None
     if config.backend == "c":
-      from impjax.backend_c import CPhysics
+      from envs_mjx.backend_c import CPhysics
 
       self._c_physics = CPhysics(
         self, nthread=config.c_nthread, model_fields=self.randomized_model_fields

@@ -1,4 +1,4 @@
-"""The env's ``backend='c'`` option: control_step physics in MuJoCo C (``impjax.backend_c``).
+"""The env's ``backend='c'`` option: control_step physics in MuJoCo C (``envs_mjx.backend_c``).
 
 Checks that the C path gives the MJX path's free-space motion and adaptive stiffness, that a
 scripted Lift succeeds through the ``mjx.forward`` readout (obs, reward, contacts), that the
@@ -20,10 +20,10 @@ from conftest import PHYSICS_REACH_OVERRIDES
 from mujoco import mjx
 
 import envs_mjx
-from envs_mjx.base import FINGER_OPEN, HOME_QPOS
+from envs_mjx.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
 from envs_mjx.cleanup import CAN_HALF, JELLO_HALF
+from envs_mjx.panda import FINGER_OPEN, HOME_QPOS
 from experiments import scripted as S
-from impjax.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
 
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
 REACH_STEPS = 10

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from envs_mjx.base import ASSET_DIR, FINGER_OPEN, HOME_QPOS, TORQUE_LIMIT
+from envs_mjx.base import ASSET_DIR
+from envs_mjx.panda import FINGER_OPEN, HOME_QPOS, TORQUE_LIMIT
 from impjax.control import operational_space_torque, yaw_rotation
 
 LIFT_XML = os.path.join(ASSET_DIR, "lift.xml")
@@ -215,8 +216,8 @@ def test_impedance_rollout_matches_mujoco_c(physics_reach_env, mjx_reach_rollout
 
 
 def test_c_backend_matches_a_plain_c_loop(physics_reach_env):
-  """impjax.backend_c (callbacks inside jit/vmap/scan) == mj_step1/torque/mj_step2 in Python."""
-  from impjax.backend_c import CPhysics
+  """envs_mjx.backend_c (callbacks inside jit/vmap/scan) == mj_step1/torque/mj_step2 in Python."""
+  from envs_mjx.backend_c import CPhysics
 
   env = physics_reach_env
   m = env.mj_model
