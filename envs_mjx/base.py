@@ -20,9 +20,9 @@ from mujoco import mjx
 
 from envs_mjx import physics
 from envs_mjx.panda import ARM_JOINTS, FINGER_OPEN, HOME_QPOS, TORQUE_LIMIT  # noqa: F401 (re-exported)
+from envs_mjx.types import State
 from impjax import affordance
 from impjax import validation as v
-from impjax.agents.types import State
 from impjax.control import (
   ControllerConfig,
   adaptive_stiffness_step,

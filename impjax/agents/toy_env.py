@@ -20,7 +20,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from impjax.agents.types import State
+from envs_mjx.types import State
 
 
 @dataclasses.dataclass(frozen=True)

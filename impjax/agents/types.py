@@ -1,26 +1,14 @@
-"""Shared types of the hybrid SAC agent."""
+"""Shared types of the hybrid SAC agent. The env's `State` and the env protocol live with the
+envs (`envs_mjx.types`) and are re-exported here for existing imports."""
 
 from __future__ import annotations
-
-from typing import Any, Protocol
 
 import flax.struct
 import jax
 
+from envs_mjx.types import PrimitiveEnv, State
 
-@flax.struct.dataclass
-class State:
-  """Brax/Playground-style env state, shared by the MJX tasks and the toy env.
-
-  `data` is the env's physics state (an `mjx.Data` for the MJX tasks).
-  """
-
-  data: Any
-  obs: jax.Array
-  reward: jax.Array
-  done: jax.Array
-  metrics: dict[str, jax.Array]
-  info: dict[str, Any]
+__all__ = ["PrimitiveEnv", "State", "Transition"]
 
 
 @flax.struct.dataclass
@@ -36,18 +24,3 @@ class Transition:
   reward: jax.Array
   next_obs: jax.Array
   discount: jax.Array
-
-
-class PrimitiveEnv(Protocol):
-  """The env interface the trainer uses (one env; the trainer vmaps it)."""
-
-  action_size: int
-  observation_size: int
-  num_primitives: int
-  max_param_dim: int
-
-  def reset(self, rng: jax.Array) -> Any: ...
-
-  def step(self, state: Any, action: jax.Array) -> Any: ...
-
-  def control_step(self, state: Any, action: jax.Array) -> Any: ...
