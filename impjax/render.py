@@ -172,7 +172,7 @@ def _policy(args, env):
   """(env, policy(states, needs) -> actions) for the chosen source."""
   import jax
 
-  from experiments import scripted
+  from impjax import scripted
 
   if args.policy:
     try:
@@ -255,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
   import jax
 
   import envs_mjx
-  from experiments import scripted
+  from impjax import scripted
 
   env = None if args.policy else envs_mjx.make(args.task)
   try:

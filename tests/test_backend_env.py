@@ -23,7 +23,7 @@ import envs_mjx
 from envs_mjx.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
 from envs_mjx.cleanup import CAN_HALF, JELLO_HALF
 from envs_mjx.panda import FINGER_OPEN, HOME_QPOS
-from experiments import scripted as S
+from impjax import scripted as S
 
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
 REACH_STEPS = 10
@@ -92,7 +92,7 @@ def test_lift_reach_c_matches_mjx(reach_rollouts):
 
 # ---- Lift: scripted grasp and lift in C ------------------------------------------------------
 def test_lift_c_scripted_grasp_lifts_the_cube():
-  """Grasp -> reach up (experiments.scripted.lift_script) succeeds on randomised resets."""
+  """Grasp -> reach up (impjax.scripted.lift_script) succeeds on randomised resets."""
   env = envs_mjx.make("lift", backend="c")
   keys = jax.random.split(jax.random.PRNGKey(5), 3)
   states = _jit_reset(env, keys)(keys)

@@ -5,7 +5,7 @@ MJX compiles slowly on CPU (~45 s per jitted control step), so each task compile
 functions, shared by every test through ``harness(task)``: ``reset`` (at XLA optimisation level
 0: it runs once per batch, so its compile time is what matters) and ``control_step``, both
 vmapped over the same 32 envs. Scripted and random policies run through
-``experiments.scripted.rollout_control`` (one control step per call; an env starts its next
+``impjax.scripted.rollout_control`` (one control step per call; an env starts its next
 primitive as soon as the last one finished).
 """
 
@@ -24,7 +24,7 @@ from envs_mjx import cleanup as cleanup_task
 from envs_mjx import door as door_task
 from envs_mjx import wipe as wipe_task
 from envs_mjx.base import ASSET_DIR
-from experiments import scripted as S
+from impjax import scripted as S
 
 NUM_ENVS = 32
 TASKS = ("door", "wipe", "cleanup")
