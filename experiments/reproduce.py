@@ -763,7 +763,7 @@ def write_report(
   skipped: Sequence[str] = (),
 ) -> dict[str, str]:
   """Writes the tables and figures for ``results`` into ``out``; returns name -> path."""
-  from experiments import plots
+  from impjax import plots
 
   os.makedirs(out, exist_ok=True)
   tasks = [t for t in PAPER_TASKS if any(r["task"] == t for r in results)]

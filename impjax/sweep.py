@@ -373,7 +373,7 @@ def markdown_tables(result: dict[str, Any]) -> str:
 
 def write_outputs(result: dict[str, Any], out: str) -> dict[str, str]:
   """Writes sweep.json, sweep.md, the two heatmaps and params/; returns the file paths."""
-  from experiments import plots
+  from impjax import plots
   from impjax import checkpoint
 
   os.makedirs(out, exist_ok=True)
