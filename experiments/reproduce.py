@@ -153,8 +153,9 @@ UNSET = ("time_limit", "success_target", "eval_every")
 
 
 def run(args: argparse.Namespace) -> int:
+  from impjax.cli_args import parse_overrides
   from impjax.methods import get_method
-  from impjax.train_cli import _parse_kv, check_devices
+  from impjax.train_cli import check_devices
 
   if args.suite is not None:
     from impjax import suite
@@ -185,8 +186,8 @@ def run(args: argparse.Namespace) -> int:
     methods = list(ABLATION_METHODS) if args.ablation else _split(args.methods)
     for m in methods:
       get_method(m)
-    env_overrides = _parse_kv(args.env, "env")
-    sac_overrides = _parse_kv(args.sac, "SAC")
+    env_overrides = parse_overrides(args.env, "env")
+    sac_overrides = parse_overrides(args.sac, "SAC")
     import envs_mjx
 
     tasks, skipped = resolve_tasks(requested, envs_mjx.names())

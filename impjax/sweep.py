@@ -112,8 +112,9 @@ RUN_CHECKS: dict[str, v.Kind] = {
 
 
 def run(args: argparse.Namespace) -> int:
+  from impjax.cli_args import parse_overrides
   from impjax.methods import get_method
-  from impjax.train_cli import _parse_kv, check_devices
+  from impjax.train_cli import check_devices
 
   try:
     v.check_args(args, RUN_CHECKS, skip_none=("eval_every",))
@@ -123,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
       if min(values) < 0:
         raise ValueError(f"--{what} values must be >= 0, got {min(values):g}")
     method = get_method(args.method)
-    env_overrides = _parse_kv(args.env, "env")
-    sac_overrides = _parse_kv(args.sac, "SAC")
+    env_overrides = parse_overrides(args.env, "env")
+    sac_overrides = parse_overrides(args.sac, "SAC")
   except ValueError as e:
     return _error(str(e))
   if not method.adaptive:
@@ -373,8 +374,7 @@ def markdown_tables(result: dict[str, Any]) -> str:
 
 def write_outputs(result: dict[str, Any], out: str) -> dict[str, str]:
   """Writes sweep.json, sweep.md, the two heatmaps and params/; returns the file paths."""
-  from impjax import plots
-  from impjax import checkpoint
+  from impjax import checkpoint, plots
 
   os.makedirs(out, exist_ok=True)
   betas = [f"{b:g}" for b in result["betas"]]

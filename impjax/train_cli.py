@@ -20,6 +20,7 @@ import time
 from typing import Any
 
 from impjax import validation as v
+from impjax.cli_args import parse_overrides
 
 # The README's main command: Door (it learns on every seed within minutes on 2 cores), the
 # device's preset (`cpu` on a CPU), stop at 95 % eval success or after 200k env steps.
@@ -111,19 +112,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   )
 
 
-def _parse_kv(items: list[str], what: str) -> dict:
-  out = {}
-  for item in items:
-    if "=" not in item:
-      raise ValueError(f"{what} override {item!r} is not KEY=VALUE")
-    key, value = item.split("=", 1)
-    try:
-      out[key] = json.loads(value)
-    except json.JSONDecodeError:
-      out[key] = value
-    if isinstance(out[key], list):
-      out[key] = tuple(tuple(v) if isinstance(v, list) else v for v in out[key])
-  return out
+# The old private name, kept while scripts still import it (experiments/bench.py).
+_parse_kv = parse_overrides
 
 
 def _error(msg: str) -> int:
@@ -240,12 +230,12 @@ def run(args: argparse.Namespace) -> int:
   else:
     try:
       get_method(args.method)
-      env_overrides = _parse_kv(args.env, "env")
+      env_overrides = parse_overrides(args.env, "env")
       if args.beta is not None:
         env_overrides["beta"] = args.beta
       if args.gamma is not None:
         env_overrides["gamma"] = args.gamma
-      sac_overrides = _parse_kv(args.sac, "SAC")
+      sac_overrides = parse_overrides(args.sac, "SAC")
       run_cfg = dict(
         task=args.task,
         method=args.method,
