@@ -1,4 +1,5 @@
-"""Metrics to JSONL and TensorBoard (tensorboardX), one record per epoch."""
+"""A run folder's metrics: JSONL and TensorBoard (tensorboardX), one record per epoch, and the
+bookkeeping a resumed run does on them (superseded records, best eval, walltime continuation)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,85 @@ def read_metrics(run_dir: str) -> list[dict]:
       if i < len(lines) - 1:
         raise
   return rows
+
+
+class BestEval:
+  """Tracks the best eval success; `take_improvement()` is True once after each new best.
+
+  Training saves the parameters of that eval under `RUN/best/` (`impjax eval RUN --best`), so
+  a run whose success later degrades keeps its best policy; `params/` keeps only the latest.
+  """
+
+  def __init__(self, best: float = -math.inf):
+    self.best = best
+    self._improved = False
+
+  def update(self, success: float) -> None:
+    if math.isfinite(success) and success > self.best:
+      self.best, self._improved = float(success), True
+
+  def take_improvement(self) -> bool:
+    improved, self._improved = self._improved, False
+    return improved
+
+
+class LazyRunLogger:
+  """The run's logs, opened at the first record: on resume only after `supersede_rows` has
+  rewritten metrics.jsonl (a handle opened before would append to the replaced file)."""
+
+  def __init__(self, out: str):
+    self.out = out
+    self._logger = None
+
+  def log(self, env_steps: int, metrics: dict) -> None:
+    if self._logger is None:
+      self._logger = RunLogger(self.out)
+    self._logger.log(env_steps, metrics)
+
+  def close(self) -> None:
+    if self._logger is not None:
+      self._logger.close()
+
+
+def logged_rows(out: str) -> list[dict]:
+  """The run folder's metrics.jsonl records ([] before the first epoch)."""
+  try:
+    return read_metrics(out)
+  except FileNotFoundError:
+    return []
+
+
+def supersede_rows(out: str, epoch: int) -> list[dict]:
+  """On resume from ``epoch``: the log's records up to it; later ones move aside.
+
+  Records of epochs after the checkpoint (the interrupted process got further than its last
+  checkpoint) are re-run by the resumed process and would otherwise appear twice in
+  metrics.jsonl. They are appended to metrics.superseded.jsonl, not deleted.
+  """
+  rows = logged_rows(out)
+  kept = [r for r in rows if r.get("training/epoch", 0) <= epoch]
+  later = [r for r in rows if r.get("training/epoch", 0) > epoch]
+  if later:
+    with open(os.path.join(out, "metrics.superseded.jsonl"), "a") as f:
+      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in later)
+    path = os.path.join(out, "metrics.jsonl")
+    with open(path + ".tmp", "w") as f:
+      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in kept)
+    os.replace(path + ".tmp", path)
+  return kept
+
+
+def best_success(rows: list[dict]) -> float:
+  """The best eval success among logged records (-inf if none)."""
+  values = [r["eval/episode_success"] for r in rows if "eval/episode_success" in r]
+  finite = [v for v in values if math.isfinite(v)]
+  return max(finite) if finite else -math.inf
+
+
+def walltime_at(rows: list[dict], epoch: int | None) -> float:
+  """Total training wall-clock logged at ``epoch`` (the last record if that one is missing)."""
+  at = [r for r in rows if r.get("training/epoch") == epoch] or rows[-1:]
+  if not at:
+    return 0.0
+  r = at[-1]
+  return float(r.get("training/walltime_total", r.get("training/walltime", 0.0)))

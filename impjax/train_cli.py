@@ -21,6 +21,13 @@ from typing import Any
 
 from impjax import validation as v
 from impjax.cli_args import parse_overrides
+from impjax.run_logging import (
+  BestEval,
+  LazyRunLogger,
+  best_success,
+  supersede_rows,
+  walltime_at,
+)
 
 # The README's main command: Door (it learns on every seed within minutes on 2 cores), the
 # device's preset (`cpu` on a CPU), stop at 95 % eval success or after 200k env steps.
@@ -277,92 +284,6 @@ def run(args: argparse.Namespace) -> int:
     return _error(str(e))
 
 
-class BestEval:
-  """Tracks the best eval success; `take_improvement()` is True once after each new best.
-
-  Training saves the parameters of that eval under `RUN/best/` (`impjax eval RUN --best`), so
-  a run whose success later degrades keeps its best policy; `params/` keeps only the latest.
-  """
-
-  def __init__(self, best: float = -math.inf):
-    self.best = best
-    self._improved = False
-
-  def update(self, success: float) -> None:
-    if math.isfinite(success) and success > self.best:
-      self.best, self._improved = float(success), True
-
-  def take_improvement(self) -> bool:
-    improved, self._improved = self._improved, False
-    return improved
-
-
-class _LazyLogger:
-  """The run's logs, opened at the first record: on resume only after `_supersede_rows` has
-  rewritten metrics.jsonl (a handle opened before would append to the replaced file)."""
-
-  def __init__(self, out: str):
-    self.out = out
-    self._logger = None
-
-  def log(self, env_steps: int, metrics: dict) -> None:
-    if self._logger is None:
-      from impjax.run_logging import RunLogger
-
-      self._logger = RunLogger(self.out)
-    self._logger.log(env_steps, metrics)
-
-  def close(self) -> None:
-    if self._logger is not None:
-      self._logger.close()
-
-
-def _logged_rows(out: str) -> list[dict]:
-  """The run folder's metrics.jsonl records ([] before the first epoch)."""
-  from impjax.run_logging import read_metrics
-
-  try:
-    return read_metrics(out)
-  except FileNotFoundError:
-    return []
-
-
-def _supersede_rows(out: str, epoch: int) -> list[dict]:
-  """On resume from ``epoch``: the log's records up to it; later ones move aside.
-
-  Records of epochs after the checkpoint (the interrupted process got further than its last
-  checkpoint) are re-run by the resumed process and would otherwise appear twice in
-  metrics.jsonl. They are appended to metrics.superseded.jsonl, not deleted.
-  """
-  rows = _logged_rows(out)
-  kept = [r for r in rows if r.get("training/epoch", 0) <= epoch]
-  later = [r for r in rows if r.get("training/epoch", 0) > epoch]
-  if later:
-    with open(os.path.join(out, "metrics.superseded.jsonl"), "a") as f:
-      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in later)
-    path = os.path.join(out, "metrics.jsonl")
-    with open(path + ".tmp", "w") as f:
-      f.writelines(json.dumps(r, allow_nan=True) + "\n" for r in kept)
-    os.replace(path + ".tmp", path)
-  return kept
-
-
-def _best_success(rows: list[dict]) -> float:
-  """The best eval success among logged records (-inf if none)."""
-  values = [r["eval/episode_success"] for r in rows if "eval/episode_success" in r]
-  finite = [v for v in values if math.isfinite(v)]
-  return max(finite) if finite else -math.inf
-
-
-def _walltime_at(rows: list[dict], epoch: int | None) -> float:
-  """Total training wall-clock logged at ``epoch`` (the last record if that one is missing)."""
-  at = [r for r in rows if r.get("training/epoch") == epoch] or rows[-1:]
-  if not at:
-    return 0.0
-  r = at[-1]
-  return float(r.get("training/walltime_total", r.get("training/walltime", 0.0)))
-
-
 def _train(
   run_cfg: dict,
   out: str,
@@ -413,7 +334,7 @@ def _train(
   # gets `training/walltime_total`, continued from the checkpointed epoch's record (set when
   # the checkpoint is restored: a damaged latest one falls back to the one before).
   resumed = {"walltime_offset": 0.0}
-  logger = _LazyLogger(out)
+  logger = LazyRunLogger(out)
   bar = tqdm(total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1)
   last = {"steps": 0}
   t_start = time.time()
@@ -472,9 +393,9 @@ def _train(
     epoch, tree = checkpoint.restore_latest(
       out, "checkpoints", {"state": like, "env_steps": 0}, on_skip=checkpoint.warn_skipped
     )
-    logged = _supersede_rows(out, epoch)
-    resumed["walltime_offset"] = _walltime_at(logged, epoch)
-    best.best = _best_success(logged)
+    logged = supersede_rows(out, epoch)
+    resumed["walltime_offset"] = walltime_at(logged, epoch)
+    best.best = best_success(logged)
     return tree["state"], int(tree["env_steps"])
 
   try:

@@ -56,7 +56,7 @@ def test_resume_can_extend_but_not_shorten_a_run(tmp_path):
 def test_walltime_continues_across_resume(tmp_path):
   import json
 
-  from impjax import train_cli
+  from impjax import run_logging
 
   rows = [
     {"env_steps": 10, "training/epoch": 1, "training/walltime": 5.0},
@@ -66,11 +66,11 @@ def test_walltime_continues_across_resume(tmp_path):
      "training/walltime_total": 11.0},
   ]  # fmt: skip
   (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-  logged = train_cli._logged_rows(str(tmp_path))
-  assert train_cli._walltime_at(logged, 2) == 9.0
-  assert train_cli._walltime_at(logged, 3) == 11.0
-  assert train_cli._walltime_at(logged, 7) == 11.0  # epoch not logged: the last record
-  assert train_cli._walltime_at(train_cli._logged_rows(str(tmp_path / "none")), 1) == 0.0
+  logged = run_logging.logged_rows(str(tmp_path))
+  assert run_logging.walltime_at(logged, 2) == 9.0
+  assert run_logging.walltime_at(logged, 3) == 11.0
+  assert run_logging.walltime_at(logged, 7) == 11.0  # epoch not logged: the last record
+  assert run_logging.walltime_at(run_logging.logged_rows(str(tmp_path / "none")), 1) == 0.0
 
 
 def test_eval_compresses_repeated_primitives():
@@ -85,9 +85,9 @@ def test_best_eval_tracking(tmp_path):
   import json
   import math
 
-  from impjax import train_cli
+  from impjax import run_logging
 
-  best = train_cli.BestEval()
+  best = run_logging.BestEval()
   seen = []
   for success in (0.0, 0.5, 0.4, 0.5, float("nan"), 0.9, 0.1):
     best.update(success)
@@ -100,8 +100,8 @@ def test_best_eval_tracking(tmp_path):
     {"env_steps": i + 2, "eval/episode_success": v} for i, v in enumerate([0.3, 0.7, 0.2])
   ]
   (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-  assert train_cli._best_success(train_cli._logged_rows(str(tmp_path))) == 0.7
-  assert train_cli._best_success(train_cli._logged_rows(str(tmp_path / "none"))) == -math.inf
+  assert run_logging.best_success(run_logging.logged_rows(str(tmp_path))) == 0.7
+  assert run_logging.best_success(run_logging.logged_rows(str(tmp_path / "none"))) == -math.inf
 
 
 def test_eval_best_without_best_params_is_an_error(tmp_path):
@@ -121,15 +121,15 @@ def test_eval_best_without_best_params_is_an_error(tmp_path):
 def test_resume_moves_records_after_the_checkpoint_aside(tmp_path):
   import json
 
-  from impjax import train_cli
+  from impjax import run_logging
 
   rows = [{"env_steps": 10 * e, "training/epoch": e} for e in range(1, 6)]
   (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
   # Checkpoint at epoch 3, the interrupted process logged up to 5: epochs 4-5 will be re-run.
-  kept = train_cli._supersede_rows(str(tmp_path), 3)
-  assert kept == rows[:3] == train_cli._logged_rows(str(tmp_path))
+  kept = run_logging.supersede_rows(str(tmp_path), 3)
+  assert kept == rows[:3] == run_logging.logged_rows(str(tmp_path))
   aside = [json.loads(x) for x in (tmp_path / "metrics.superseded.jsonl").read_text().split("\n")
            if x]  # fmt: skip
   assert aside == rows[3:]
-  assert train_cli._supersede_rows(str(tmp_path), 3) == rows[:3]  # nothing more to move
+  assert run_logging.supersede_rows(str(tmp_path), 3) == rows[:3]  # nothing more to move
   assert len((tmp_path / "metrics.superseded.jsonl").read_text().splitlines()) == 2
