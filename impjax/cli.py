@@ -20,7 +20,7 @@ VERBS: dict[str, tuple[str, str]] = {
   "render": ("impjax.render", "render a rollout to MP4 or PNG"),
   "fit-gains": ("impjax.gains_cli", "fit adaptive-controller beta/gamma from demonstrations"),
   "sweep": ("impjax.sweep", "train a beta/gamma grid at once"),
-  "reproduce": ("experiments.reproduce", "reproduce the paper's tables and figures"),
+  "reproduce": ("impjax.reproduce", "reproduce the paper's tables and figures"),
 }
 
 

@@ -9,8 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from experiments import reproduce
-from impjax import metrics
+from impjax import metrics, reproduce
 from impjax.agents import config, toy_env
 
 ENV = toy_env.ToyPrimitiveEnv()

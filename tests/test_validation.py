@@ -178,7 +178,7 @@ CASES = (
   + _flag_cases("sweep", _verb_checks("impjax.sweep"))
   + _kv_cases("sweep", "--env", {k: ENV_CHECKS[k] for k in ("horizon", "sim_dt", "skills")})
   + _kv_cases("sweep", "--sac", {k: sac_config.CHECKS[k] for k in ("batch_size", "discount")})
-  + _flag_cases("reproduce", _verb_checks("experiments.reproduce"))
+  + _flag_cases("reproduce", _verb_checks("impjax.reproduce"))
   + _kv_cases("reproduce", "--env", {k: ENV_CHECKS[k] for k in ("horizon", "k_max", "gamma")})
   + _kv_cases("reproduce", "--sac", {k: sac_config.CHECKS[k] for k in ("tau", "num_chunks")})
   + _flag_cases("bench", _verb_checks("experiments.bench"))
