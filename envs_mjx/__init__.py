@@ -27,6 +27,9 @@ _TASKS = {
   "wipe": "envs_mjx.wipe",
   "cleanup": "envs_mjx.cleanup",
 }
+# Registered but not a paper task (kept out of `names()`, which callers use as "the tasks"):
+# name -> module with ``make(**overrides)``.
+_HIDDEN = {"toy": "envs_mjx.toy"}
 
 
 def _available() -> dict[str, str]:
@@ -57,5 +60,8 @@ def _module(name: str) -> str:
 
 
 def make(name: str, **overrides: Any):
-  """Builds task ``name``; ``overrides`` replace TaskConfig, controller or primitive fields."""
+  """Builds task ``name``; ``overrides`` replace TaskConfig, controller or primitive fields
+  (for ``"toy"``: ToyPrimitiveEnv fields)."""
+  if name in _HIDDEN:
+    return importlib.import_module(_HIDDEN[name]).make(**overrides)
   return importlib.import_module(_module(name)).make(default_config(name, **overrides))

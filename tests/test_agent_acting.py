@@ -11,7 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from impjax.agents import acting, config, networks, toy_env, train
+from envs_mjx import toy as toy_env
+from impjax.agents import acting, config, networks, train
 
 # Horizon 4, always primitive 2 (3 control steps): the first call ends at t=3 (valid), the
 # second at t=6 > 4 (executed, transition dropped, episode over -> reset).

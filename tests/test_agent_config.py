@@ -68,7 +68,8 @@ def test_max_alpha_caps_both_temperatures():
 @pytest.mark.parametrize("num_envs", [16, 64])
 def test_entropy_schedule_and_eval_cadence_are_in_env_steps(num_envs):
   """The high-entropy phase ends at the same env step whatever num_envs (toy env, no MJX)."""
-  from impjax.agents import toy_env, train
+  from envs_mjx import toy as toy_env
+  from impjax.agents import train
 
   cfg = config.fast().replace(
     policy_hidden_layer_sizes=(8,),

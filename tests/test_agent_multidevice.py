@@ -14,7 +14,9 @@ SCRIPT = textwrap.dedent(
   import jax.numpy as jnp
   import numpy as np
 
-  from impjax.agents import config, networks, toy_env, train
+  from envs_mjx import toy as toy_env
+
+  from impjax.agents import config, networks, train
   from impjax.agents.types import Transition
 
   assert jax.local_device_count() == 2, jax.devices()

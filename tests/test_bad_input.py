@@ -17,6 +17,13 @@ def test_unknown_task_lists_valid_names():
   assert "lift" in envs_mjx.names()
 
 
+def test_toy_env_is_registered_but_not_a_paper_task():
+  from envs_mjx.toy import ToyPrimitiveEnv
+
+  assert envs_mjx.make("toy", horizon=4) == ToyPrimitiveEnv(horizon=4)
+  assert "toy" not in envs_mjx.names()
+
+
 def test_unknown_option_and_method():
   with pytest.raises(ValueError, match="unknown env option 'betta'"):
     envs_mjx.make("lift", betta=1.0)

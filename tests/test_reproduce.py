@@ -9,8 +9,9 @@ import os
 import numpy as np
 import pytest
 
+from envs_mjx import toy as toy_env
 from impjax import metrics, reproduce
-from impjax.agents import config, toy_env
+from impjax.agents import config
 
 ENV = toy_env.ToyPrimitiveEnv()
 CFG = config.fast().replace(

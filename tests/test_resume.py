@@ -4,8 +4,9 @@ uninterrupted run ends (same params), so nothing is lost."""
 import jax
 import numpy as np
 
+from envs_mjx import toy as toy_env
 from impjax import checkpoint
-from impjax.agents import config, toy_env, train
+from impjax.agents import config, train
 
 ENV = toy_env.ToyPrimitiveEnv()
 CFG = config.fast().replace(

@@ -14,8 +14,9 @@ import jax
 import numpy as np
 import pytest
 
+from envs_mjx import toy as toy_env
 from impjax import sweep
-from impjax.agents import acting, config, toy_env, train
+from impjax.agents import acting, config, train
 
 ENV = toy_env.ToyPrimitiveEnv()
 CFG = config.fast().replace(

@@ -10,7 +10,7 @@ import dataclasses
 import sys
 import types
 
-from impjax.agents import toy_env
+from envs_mjx import toy as toy_env
 
 # Tiny networks and epochs: an epoch is 4 control steps of 16 envs (64 env steps).
 SAC = [
