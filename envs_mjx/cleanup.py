@@ -128,12 +128,7 @@ class CleanupEnv(PandaPrimitiveEnv):
 
   def grasped(self, data: mjx.Data) -> jax.Array:
     """Both finger pads touch the can."""
-    dist = physics.contact_dist(data)
-    touching = []
-    for pad in self._pads:
-      mask = physics.pair_mask(data, jnp.array([pad]), jnp.array([self._can_geom]))
-      touching.append(jnp.any(mask & (dist < 0.002)))
-    return (touching[0] & touching[1]).astype(jnp.float32)
+    return physics.grasped(data, self._pads, self._can_geom)
 
   def in_bin(self, data: mjx.Data, info: dict) -> jax.Array:
     d = self.can_pos(data)[:2] - jnp.asarray(BIN_XY)

@@ -70,12 +70,7 @@ class LiftEnv(PandaPrimitiveEnv):
 
   def grasped(self, data: mjx.Data) -> jax.Array:
     """Both finger pads touch the cube."""
-    dist = physics.contact_dist(data)
-    touching = []
-    for pad in self._pads:
-      mask = physics.pair_mask(data, jnp.array([pad]), jnp.array([self._cube_geom]))
-      touching.append(jnp.any(mask & (dist < 0.002)))
-    return (touching[0] & touching[1]).astype(jnp.float32)
+    return physics.grasped(data, self._pads, self._cube_geom)
 
   def _task_obs(self, data, info):
     cube = self.cube_pos(data)

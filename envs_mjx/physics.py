@@ -65,3 +65,14 @@ def pair_mask(d: mjx.Data, geoms_a: np.ndarray, geoms_b: np.ndarray) -> jax.Arra
 
 def contact_dist(d: mjx.Data) -> jax.Array:
   return d._impl.contact.dist
+
+
+def grasped(data: mjx.Data, pads: tuple[int, int], geom: int) -> jax.Array:
+  """1.0 where both finger pads touch ``geom`` (contact distance under 2 mm), else 0.0: the grasp
+  test of Lift (the cube) and Cleanup (the can)."""
+  dist = contact_dist(data)
+  touching = []
+  for pad in pads:
+    mask = pair_mask(data, jnp.array([pad]), jnp.array([geom]))
+    touching.append(jnp.any(mask & (dist < 0.002)))
+  return (touching[0] & touching[1]).astype(jnp.float32)
