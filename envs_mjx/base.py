@@ -453,18 +453,30 @@ class PandaPrimitiveEnv:
     ``record_ctrl=True`` (MJX backend) also returns the actuator controls of every substep,
     ``[n_substeps, nu]``: ``impjax bench`` replays them through plain ``mjx.step`` to time the
     same trajectory without the controller.
+
+    Phases (each a method, reading and updating this step's copies of ``info``/``metrics``):
+    latch a new primitive, primitive command -> setpoint, physics substeps (with the
+    instability guard), adaptive stiffness, episode bookkeeping and reward.
     """
     if record_ctrl and self._c_physics is not None:
       raise ValueError("record_ctrl needs the MJX backend")
-    cfg = self.config
-    ctrl_cfg = cfg.controller
     info = dict(state.info)
+    metrics = dict(state.metrics)
     data = state.data
     m = self.randomized_model(info)
     pos, rot = self.ee_pose(data)
     yaw = yaw_of(rot)
+    self._latch_primitive(data, info, metrics, action, pos, yaw)
+    command = self._primitive_setpoint(info, pos, yaw)
+    new_data, fmax, ctrls, stable = self._physics_substeps(m, data, info, command, record_ctrl)
+    self._adapt_stiffness(new_data, info)
+    new_state = self._bookkeeping(new_data, info, metrics, command, stable, fmax)
+    return (new_state, ctrls) if record_ctrl else new_state
 
-    # Latch a new primitive where the previous one finished.
+  def _latch_primitive(
+    self, data: mjx.Data, info: dict, metrics: dict, action: jax.Array, pos, yaw
+  ) -> None:
+    """Latch a new primitive where the previous one finished (``info['needs_action']``)."""
     latch = info["needs_action"]
     prim_id, params, clipped = self.decode_action(action)
     k0 = self.initial_stiffness(prim_id, params)
@@ -478,11 +490,13 @@ class PandaPrimitiveEnv:
     info["setpoint_yaw"] = jnp.where(latch, yaw, info["setpoint_yaw"])
     info["prim_max_force"] = jnp.where(latch, 0.0, info["prim_max_force"])
     info["prim_sampled_force"] = jnp.where(latch, 0.0, info["prim_sampled_force"])
-    metrics = dict(state.metrics)
     metrics["clipped_params"] = metrics["clipped_params"] + jnp.where(latch, clipped, 0.0)
     metrics["num_primitives"] = metrics["num_primitives"] + latch
 
-    # Primitive logic -> waypoint -> setpoint.
+  def _primitive_setpoint(self, info: dict, pos, yaw):
+    """Primitive logic -> waypoint -> setpoint (and gripper command); returns the command."""
+    cfg = self.config
+    ctrl_cfg = cfg.controller
     command, prim_state = primitive_command(info["prim"], pos, yaw, cfg.primitives)
     info["prim"] = prim_state
     lim = cfg.primitives.position_limits
@@ -500,8 +514,15 @@ class PandaPrimitiveEnv:
     info["gripper_closed"] = jnp.where(
       command.gripper > 0, 1.0, jnp.where(command.gripper < 0, 0.0, info["gripper_closed"])
     )
+    return command
 
-    # Physics substeps with the impedance controller on fresh kinematics.
+  def _physics_substeps(
+    self, m: mjx.Model, data: mjx.Data, info: dict, command, record_ctrl: bool
+  ) -> tuple[mjx.Data, jax.Array, Any, jax.Array]:
+    """Physics substeps with the impedance controller on fresh kinematics, then the
+    instability guard. Returns (new data, substep max force, recorded ctrls or None, stable);
+    ``info['energy']`` is this step's consumed energy."""
+    cfg = self.config
     grip_rate = cfg.gripper_speed * cfg.sim_dt
 
     def substep(carry, _):
@@ -518,6 +539,7 @@ class PandaPrimitiveEnv:
       fmax = jnp.maximum(fmax, self.interaction_force(d))
       return (d, grip, energy, fmax), (c if record_ctrl else None)
 
+    ctrls = None
     if self._c_physics is None:
       carry0 = (data, info["gripper_ctrl"], jnp.zeros(()), jnp.zeros(()))
       (new_data, grip, energy, fmax), ctrls = jax.lax.scan(
@@ -543,17 +565,21 @@ class PandaPrimitiveEnv:
     # step); the max_contact_force metric keeps the substep maximum.
     sampled = jnp.where(stable, self.interaction_force(new_data), 0.0)
     info["prim_sampled_force"] = jnp.maximum(info["prim_sampled_force"], sampled)
+    return new_data, fmax, ctrls, stable
 
-    # Adaptive stiffness from this control step's feedback error and consumed energy.
+  def _adapt_stiffness(self, new_data: mjx.Data, info: dict) -> None:
+    """Adaptive stiffness from this control step's feedback error and consumed energy."""
+    cfg = self.config
+    ctrl_cfg = cfg.controller
     pos2, rot2 = self.ee_pose(new_data)
     error = jnp.concatenate(
-      [setpoint - pos2, jnp.atleast_1d(wrap_angle(setpoint_yaw - yaw_of(rot2)))]
+      [info["setpoint"] - pos2, jnp.atleast_1d(wrap_angle(info["setpoint_yaw"] - yaw_of(rot2)))]
     )
     if ctrl_cfg.adaptive and self.method.adaptive:
       info["stiffness"] = adaptive_stiffness_step(
         info["stiffness"],
         error,
-        energy,
+        info["energy"],
         beta=info["beta"],
         gamma=info["gamma"],
         dt=cfg.control_dt,
@@ -561,7 +587,11 @@ class PandaPrimitiveEnv:
         k_max=ctrl_cfg.k_max,
       )
 
-    # Episode bookkeeping (the horizon counts low-level steps, as MAPLE).
+  def _bookkeeping(
+    self, new_data: mjx.Data, info: dict, metrics: dict, command, stable, fmax
+  ) -> State:
+    """Episode bookkeeping (the horizon counts low-level steps, as MAPLE), reward, metrics."""
+    cfg = self.config
     steps = info["steps"] + 1
     info["steps"] = steps
     out_of_time = steps >= cfg.horizon
@@ -582,7 +612,7 @@ class PandaPrimitiveEnv:
     metrics["max_contact_force"] = jnp.maximum(metrics["max_contact_force"], fmax)
     metrics["unstable"] = jnp.maximum(metrics["unstable"], 1.0 - stable)
     obs = self._obs(new_data, info)
-    new_state = State(
+    return State(
       data=new_data,
       obs=obs,
       reward=jnp.where(prim_done & stable, reward, 0.0),
@@ -590,7 +620,6 @@ class PandaPrimitiveEnv:
       metrics=metrics,
       info=info,
     )
-    return (new_state, ctrls) if record_ctrl else new_state
 
   def _c_control_physics(
     self, m: mjx.Model, data: mjx.Data, info: dict, grip_step: jax.Array
