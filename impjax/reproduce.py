@@ -38,7 +38,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -152,11 +152,23 @@ RUN_CHECKS: dict[str, v.Kind] = {
 UNSET = ("time_limit", "success_target", "eval_every")
 
 
-def run(args: argparse.Namespace) -> int:
-  from impjax.cli_args import parse_overrides
-  from impjax.methods import get_method
-  from impjax.train_cli import check_devices
+class _UsageError(ValueError):
+  """Bad reproduce arguments: `run` prints the message as `impjax reproduce: error: ...`."""
 
+
+class _Plan(NamedTuple):
+  """What a checked `impjax reproduce` command line trains."""
+
+  tasks: list[str]
+  skipped: list[str]
+  methods: list[str]
+  env_overrides: dict
+  sac_overrides: dict
+  sac: Any
+  seeds: list[int]
+
+
+def run(args: argparse.Namespace) -> int:
   if args.suite is not None:
     from impjax import suite
 
@@ -177,6 +189,22 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {len(paths)} report files to {out}")
     return 0
   try:
+    plan = check_plan(args)
+  except _UsageError as e:
+    return _error(str(e))
+  return reproduce(args, out, plan)
+
+
+def check_plan(args: argparse.Namespace) -> _Plan:
+  """The tasks, methods, configs and seeds of ``args``, checked before anything trains; bad
+  input raises `_UsageError`. Prints a line for each requested task that is not registered."""
+  import envs_mjx
+  from impjax.agents import config as sac_config
+  from impjax.cli_args import parse_overrides
+  from impjax.methods import get_method
+  from impjax.train_cli import check_devices
+
+  try:
     if args.seeds < 1:  # the older message, kept
       raise ValueError("--seeds must be at least 1")
     v.check_args(args, RUN_CHECKS, skip_none=UNSET)
@@ -188,11 +216,9 @@ def run(args: argparse.Namespace) -> int:
       get_method(m)
     env_overrides = parse_overrides(args.env, "env")
     sac_overrides = parse_overrides(args.sac, "SAC")
-    import envs_mjx
-
     tasks, skipped = resolve_tasks(requested, envs_mjx.names())
   except ValueError as e:
-    return _error(str(e))
+    raise _UsageError(str(e)) from None
   for t in skipped:
     print(
       f"impjax reproduce: skipping task {t!r}: not registered yet "
@@ -200,9 +226,7 @@ def run(args: argparse.Namespace) -> int:
       file=sys.stderr,
     )
   if not tasks:
-    return _error("none of the requested tasks is available")
-
-  from impjax.agents import config as sac_config
+    raise _UsageError("none of the requested tasks is available")
 
   try:  # before any training: a bad --env would otherwise end the run with a traceback
     if "method" in env_overrides:
@@ -211,97 +235,119 @@ def run(args: argparse.Namespace) -> int:
       for method in methods:
         envs_mjx.default_config(task, method=method, **env_overrides)
   except (ValueError, TypeError) as e:
-    return _error(f"--env: {e}")
+    raise _UsageError(f"--env: {e}") from None
   try:
     sac = sac_config.get_config(args.preset, **sac_overrides)
   except (ValueError, TypeError) as e:
-    return _error(f"--sac: {e}")
+    raise _UsageError(f"--sac: {e}") from None
   import jax
 
   try:
     check_devices(args.num_envs, sac, jax.device_count())
   except ValueError as e:
-    return _error(str(e))
+    raise _UsageError(str(e)) from None
   seeds = [args.seed_offset + i for i in range(args.seeds)]
+  return _Plan(tasks, skipped, methods, env_overrides, sac_overrides, sac, seeds)
+
+
+def reproduce(args: argparse.Namespace, out: str, plan: _Plan) -> int:
+  """Trains and evaluates every (task, method) of ``plan`` not already in ``out/results``,
+  then writes the report."""
   run_info = dict(
     preset=args.preset,
-    env_overrides=env_overrides,
-    sac_overrides=sac_overrides,
-    sac=dataclasses.asdict(sac),
+    env_overrides=plan.env_overrides,
+    sac_overrides=plan.sac_overrides,
+    sac=dataclasses.asdict(plan.sac),
   )
   t_start = time.time()
-  for task in tasks:
-    for method in methods:
-      path = result_path(out, task, method)
-      params_dir = os.path.join(out, "params", f"{task}-{method}")
-      existing = None
-      if os.path.exists(path) and not args.force:
-        with open(path) as f:
-          existing = json.load(f)
-        if existing.get("final_eval") != "pending":
-          print(f"{task}/{method}: reusing {path} (--force retrains)")
-          continue
-      env = envs_mjx.make(task, method=method, **env_overrides)
-      final_kw = dict(
-        num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
-        success_episodes=args.success_episodes,
-        force_episodes=args.force_episodes,
-        comp_runs=args.comp_runs,
-      )
-      if existing is not None:  # trained earlier, cut off before or during its final eval
-        print(f"{task}/{method}: trained earlier; final evaluation from {params_dir}")
-        params = load_seed_params(params_dir, env, sac, len(existing["seeds"]))
-        result = final_evaluation(env, sac, existing, params, **final_kw)
-        save_result(out, result)
-        s = np.asarray(result["success"]["per_seed"])
-        print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
-        continue
-      print(f"{task}/{method}: training seeds {seeds} ({args.env_steps} env steps each)")
-
-      def progress(env_steps: int, metrics: dict, task=task, method=method) -> None:
-        if args.no_progress or "eval/episode_return" not in metrics:
-          return
-        r = np.asarray(metrics["eval/episode_return"])
-        s = np.asarray(metrics["eval/episode_success"])
-        print(
-          f"  [{time.time() - t_start:7.0f}s] {task}/{method} steps {env_steps}: "
-          f"eval return {r.mean():.2f} (seeds {np.round(r, 2).tolist()}), "
-          f"success {np.round(100 * s, 1).tolist()} %, "
-          f"primitive reward {np.mean(metrics['training/primitive_reward']):.2f}",
-          flush=True,
-        )
-
-      result = run_experiment(
-        env,
-        sac,
-        task=task,
-        method=method,
-        seeds=seeds,
-        num_envs=args.num_envs,
-        num_env_steps=args.env_steps,
-        eval_every=args.eval_every,
-        curve_episodes=args.curve_episodes,
-        **final_kw,
-        seed_batch=args.seed_batch or None,
-        control_dt=env.config.control_dt,
-        progress_fn=progress,
-        success_target=(
-          args.success_target if args.success_target is not None else PAPER_SUCCESS.get(task, 1.0)
-        ),
-        stop_at_success=args.stop_at_success,
-        time_limit_s=args.time_limit,
-        params_dir=params_dir,
-        on_trained=lambda trained: save_result(out, {**trained, "run": run_info}),
-      )
-      save_result(out, {**result, "run": run_info})
-      s = np.asarray(result["success"]["per_seed"])
-      print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
+  for task in plan.tasks:
+    for method in plan.methods:
+      _reproduce_one(args, out, plan, task, method, run_info, t_start)
   results = load_results(out)
-  paths = write_report(results, out, ablation=args.ablation, skipped=skipped)
+  paths = write_report(results, out, ablation=args.ablation, skipped=plan.skipped)
   print(
     f"done in {time.time() - t_start:.0f} s; report: " + ", ".join(sorted(paths)) + f" in {out}"
   )
   return 0
+
+
+def _reproduce_one(
+  args: argparse.Namespace,
+  out: str,
+  plan: _Plan,
+  task: str,
+  method: str,
+  run_info: dict,
+  t_start: float,
+) -> None:
+  """One (task, method): reuse its result, finish a pending final evaluation, or train it."""
+  import envs_mjx
+
+  sac, seeds, env_overrides = plan.sac, plan.seeds, plan.env_overrides
+  path = result_path(out, task, method)
+  params_dir = os.path.join(out, "params", f"{task}-{method}")
+  existing = None
+  if os.path.exists(path) and not args.force:
+    with open(path) as f:
+      existing = json.load(f)
+    if existing.get("final_eval") != "pending":
+      print(f"{task}/{method}: reusing {path} (--force retrains)")
+      return
+  env = envs_mjx.make(task, method=method, **env_overrides)
+  final_kw = dict(
+    num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+    success_episodes=args.success_episodes,
+    force_episodes=args.force_episodes,
+    comp_runs=args.comp_runs,
+  )
+  if existing is not None:  # trained earlier, cut off before or during its final eval
+    print(f"{task}/{method}: trained earlier; final evaluation from {params_dir}")
+    params = load_seed_params(params_dir, env, sac, len(existing["seeds"]))
+    result = final_evaluation(env, sac, existing, params, **final_kw)
+    save_result(out, result)
+    s = np.asarray(result["success"]["per_seed"])
+    print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
+    return
+  print(f"{task}/{method}: training seeds {seeds} ({args.env_steps} env steps each)")
+
+  def progress(env_steps: int, metrics: dict, task=task, method=method) -> None:
+    if args.no_progress or "eval/episode_return" not in metrics:
+      return
+    r = np.asarray(metrics["eval/episode_return"])
+    s = np.asarray(metrics["eval/episode_success"])
+    print(
+      f"  [{time.time() - t_start:7.0f}s] {task}/{method} steps {env_steps}: "
+      f"eval return {r.mean():.2f} (seeds {np.round(r, 2).tolist()}), "
+      f"success {np.round(100 * s, 1).tolist()} %, "
+      f"primitive reward {np.mean(metrics['training/primitive_reward']):.2f}",
+      flush=True,
+    )
+
+  result = run_experiment(
+    env,
+    sac,
+    task=task,
+    method=method,
+    seeds=seeds,
+    num_envs=args.num_envs,
+    num_env_steps=args.env_steps,
+    eval_every=args.eval_every,
+    curve_episodes=args.curve_episodes,
+    **final_kw,
+    seed_batch=args.seed_batch or None,
+    control_dt=env.config.control_dt,
+    progress_fn=progress,
+    success_target=(
+      args.success_target if args.success_target is not None else PAPER_SUCCESS.get(task, 1.0)
+    ),
+    stop_at_success=args.stop_at_success,
+    time_limit_s=args.time_limit,
+    params_dir=params_dir,
+    on_trained=lambda trained: save_result(out, {**trained, "run": run_info}),
+  )
+  save_result(out, {**result, "run": run_info})
+  s = np.asarray(result["success"]["per_seed"])
+  print(f"{task}/{method}: success {100 * s.mean():.1f} ± {100 * s.std():.1f} %")
 
 
 # ---- training and evaluation ---------------------------------------------------------------
@@ -312,6 +358,169 @@ def replica(tree: Any, g: int) -> Any:
   import jax
 
   return jax.tree.map(lambda x: x[g], tree)
+
+
+def _train_seed_batch(
+  env: Any,
+  sac: Any,
+  chunk: Sequence[int],
+  curve_eval: Callable,
+  *,
+  eval_seed: int,
+  progress_fn: Callable[[int, dict], None] | None,
+  success_target: float,
+  stop_at_success: bool,
+  **train_kwargs: Any,
+) -> tuple[Any, dict, tuple[list, list, list, list]]:
+  """Trains the seeds ``chunk`` at once (replicas) with a curve eval every ``eval_every``
+  epochs; returns (params, metrics, (curve env steps, walltime, returns, successes))."""
+  import jax
+
+  from impjax import metrics as metrics_lib
+  from impjax.agents import train as sac_train
+
+  steps_c, wall_c, ret_c, succ_c = [], [], [], []
+
+  def eval_fn(params, epoch, chunk=chunk):
+    key = jax.random.fold_in(jax.random.PRNGKey(eval_seed), epoch)
+    outs = [jax.device_get(curve_eval(replica(params.policy, g), key)) for g in range(len(chunk))]
+    return {
+      "eval/episode_return": np.array([float(np.mean(o["episode_return"])) for o in outs]),
+      "eval/episode_success": np.array([float(np.mean(o["success"] > 0.5)) for o in outs]),
+    }
+
+  def progress(steps, metrics, steps_c=steps_c, wall_c=wall_c, ret_c=ret_c, succ_c=succ_c):
+    if "eval/episode_return" in metrics:
+      steps_c.append(int(steps))
+      wall_c.append(float(metrics["training/walltime"]))
+      ret_c.append(np.asarray(metrics["eval/episode_return"], float))
+      succ_c.append(np.asarray(metrics["eval/episode_success"], float))
+    if progress_fn is not None:
+      progress_fn(steps, metrics)
+
+  _, params, metrics = sac_train.train(
+    env,
+    sac,
+    **train_kwargs,
+    eval_fn=eval_fn,
+    progress_fn=progress,
+    replica_seeds=chunk,
+    stop_fn=(
+      (
+        lambda m: all(
+          metrics_lib.reaches_target(v, success_target) for v in np.ravel(m["eval/episode_success"])
+        )
+      )
+      if stop_at_success
+      else None
+    ),
+  )
+  return params, metrics, (steps_c, wall_c, ret_c, succ_c)
+
+
+def _trained_record(
+  *,
+  task: str,
+  method: str,
+  seeds: list[int],
+  num_envs: int,
+  env_steps: int,
+  wall: float,
+  control_dt: float | None,
+  env: Any,
+  curve: tuple[list, list, list, list],
+  curve_episodes: int,
+  success_target: float,
+) -> dict[str, Any]:
+  """`run_experiment`'s result after training, the final evaluation still pending."""
+  from impjax import metrics as metrics_lib
+
+  curve_steps, walltime, returns, successes = curve
+  names = list(getattr(env, "primitive_names", [f"p{i}" for i in range(env.num_primitives)]))
+  tts = [
+    metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
+    for wall, succ in zip(walltime, successes, strict=True)
+  ]
+  return {
+    "task": task,
+    "method": method,
+    "seeds": seeds,
+    "num_envs": num_envs,
+    "env_steps": env_steps,
+    "wall_s": wall,
+    "control_dt": control_dt,
+    "primitive_names": names,
+    "atomic_ids": [i for i, n in enumerate(names) if n == "atomic"],
+    "curve": {
+      "env_steps": curve_steps,
+      "walltime": walltime,
+      "episode_return": returns,
+      "episode_success": successes,
+      "episodes": curve_episodes,
+    },
+    "time_to_success": {
+      "target": success_target,
+      "env_steps": [t[0] for t in tts],
+      "walltime": [t[1] for t in tts],
+    },
+    **pending_final_eval(seeds, control_dt),
+  }
+
+
+def _train_seeds(
+  env: Any,
+  sac: Any,
+  seeds: list[int],
+  curve_eval: Callable,
+  *,
+  seed_batch: int | None,
+  params_dir: str | None,
+  eval_seed: int,
+  progress_fn: Callable[[int, dict], None] | None,
+  success_target: float,
+  stop_at_success: bool,
+  **train_kwargs: Any,
+) -> tuple[Any, int, float, tuple[list, list, list, list]]:
+  """Trains ``seeds``, ``seed_batch`` at a time, and saves the params under ``params_dir``;
+  returns (params with a leading seed axis, env steps, wall-clock, (curve env steps, per-seed
+  walltime, returns, successes))."""
+  import jax
+
+  batch = seed_batch or len(seeds)
+  curve_steps: list[int] = []
+  walltime: list[list[float]] = []
+  returns: list[list[float]] = []
+  successes: list[list[float]] = []
+  all_params = []
+  t0 = time.time()
+  env_steps = 0
+  for start in range(0, len(seeds), batch):
+    chunk = seeds[start : start + batch]
+    params, metrics, (steps_c, wall_c, ret_c, succ_c) = _train_seed_batch(
+      env,
+      sac,
+      chunk,
+      curve_eval,
+      eval_seed=eval_seed,
+      progress_fn=progress_fn,
+      success_target=success_target,
+      stop_at_success=stop_at_success,
+      **train_kwargs,
+    )
+    env_steps = int(metrics.get("training/env_steps", 0))
+    curve_steps = steps_c
+    for g in range(len(chunk)):
+      walltime.append(wall_c)
+      returns.append([float(r[g]) for r in ret_c])
+      successes.append([float(s[g]) for s in succ_c])
+    all_params.append(params)
+  wall = time.time() - t0
+  params = jax.tree.map(lambda *xs: np.concatenate(xs), *all_params)
+  if params_dir is not None:
+    from impjax import checkpoint
+
+    checkpoint.save_tree(os.path.dirname(params_dir), os.path.basename(params_dir), 0, params)
+  return params, env_steps, wall, (curve_steps, walltime, returns, successes)
 
 
 def run_experiment(
@@ -359,112 +568,47 @@ def run_experiment(
   before the final evaluation (its keys are `pending_final_eval`'s placeholders), so a run cut
   off during the final evaluation keeps its curves (``impjax reproduce`` saves it).
   """
-  import jax
 
-  from impjax import metrics as metrics_lib
   from impjax.agents import acting
   from impjax.agents import train as sac_train
 
   seeds = [int(s) for s in seeds]
-  names = list(getattr(env, "primitive_names", [f"p{i}" for i in range(env.num_primitives)]))
   networks = sac_train.make_networks(env, sac)
   curve_eval = acting.make_evaluator(
     env, networks, num_envs=curve_episodes, num_control_steps=num_control_steps
   )
 
-  batch = seed_batch or len(seeds)
-  curve_steps: list[int] = []
-  walltime: list[list[float]] = []
-  returns: list[list[float]] = []
-  successes: list[list[float]] = []
-  all_params = []
-  t0 = time.time()
-  env_steps = 0
-  for start in range(0, len(seeds), batch):
-    chunk = seeds[start : start + batch]
-    steps_c, wall_c, ret_c, succ_c = [], [], [], []
+  params, env_steps, wall, curve = _train_seeds(
+    env,
+    sac,
+    seeds,
+    curve_eval,
+    seed_batch=seed_batch,
+    params_dir=params_dir,
+    eval_seed=eval_seed,
+    progress_fn=progress_fn,
+    success_target=success_target,
+    stop_at_success=stop_at_success,
+    num_envs=num_envs,
+    num_env_steps=num_env_steps,
+    num_epochs=num_epochs,
+    eval_every=eval_every,
+    time_limit_s=time_limit_s,
+  )
 
-    def eval_fn(params, epoch, chunk=chunk):
-      key = jax.random.fold_in(jax.random.PRNGKey(eval_seed), epoch)
-      outs = [jax.device_get(curve_eval(replica(params.policy, g), key)) for g in range(len(chunk))]
-      return {
-        "eval/episode_return": np.array([float(np.mean(o["episode_return"])) for o in outs]),
-        "eval/episode_success": np.array([float(np.mean(o["success"] > 0.5)) for o in outs]),
-      }
-
-    def progress(steps, metrics, steps_c=steps_c, wall_c=wall_c, ret_c=ret_c, succ_c=succ_c):
-      if "eval/episode_return" in metrics:
-        steps_c.append(int(steps))
-        wall_c.append(float(metrics["training/walltime"]))
-        ret_c.append(np.asarray(metrics["eval/episode_return"], float))
-        succ_c.append(np.asarray(metrics["eval/episode_success"], float))
-      if progress_fn is not None:
-        progress_fn(steps, metrics)
-
-    _, params, metrics = sac_train.train(
-      env,
-      sac,
-      num_envs=num_envs,
-      num_env_steps=num_env_steps,
-      num_epochs=num_epochs,
-      eval_fn=eval_fn,
-      eval_every=eval_every,
-      progress_fn=progress,
-      replica_seeds=chunk,
-      time_limit_s=time_limit_s,
-      stop_fn=(
-        (
-          lambda m: all(
-            metrics_lib.reaches_target(v, success_target)
-            for v in np.ravel(m["eval/episode_success"])
-          )
-        )
-        if stop_at_success
-        else None
-      ),
-    )
-    env_steps = int(metrics.get("training/env_steps", 0))
-    curve_steps = steps_c
-    for g in range(len(chunk)):
-      walltime.append(wall_c)
-      returns.append([float(r[g]) for r in ret_c])
-      successes.append([float(s[g]) for s in succ_c])
-    all_params.append(params)
-  wall = time.time() - t0
-  params = jax.tree.map(lambda *xs: np.concatenate(xs), *all_params)
-  if params_dir is not None:
-    from impjax import checkpoint
-
-    checkpoint.save_tree(os.path.dirname(params_dir), os.path.basename(params_dir), 0, params)
-
-  tts = [
-    metrics_lib.first_reaching(curve_steps, wall, succ, success_target)
-    for wall, succ in zip(walltime, successes, strict=True)
-  ]
-  trained = {
-    "task": task,
-    "method": method,
-    "seeds": seeds,
-    "num_envs": num_envs,
-    "env_steps": env_steps,
-    "wall_s": wall,
-    "control_dt": control_dt,
-    "primitive_names": names,
-    "atomic_ids": [i for i, n in enumerate(names) if n == "atomic"],
-    "curve": {
-      "env_steps": curve_steps,
-      "walltime": walltime,
-      "episode_return": returns,
-      "episode_success": successes,
-      "episodes": curve_episodes,
-    },
-    "time_to_success": {
-      "target": success_target,
-      "env_steps": [t[0] for t in tts],
-      "walltime": [t[1] for t in tts],
-    },
-    **pending_final_eval(seeds, control_dt),
-  }
+  trained = _trained_record(
+    task=task,
+    method=method,
+    seeds=seeds,
+    num_envs=num_envs,
+    env_steps=env_steps,
+    wall=wall,
+    control_dt=control_dt,
+    env=env,
+    curve=curve,
+    curve_episodes=curve_episodes,
+    success_target=success_target,
+  )
   if on_trained is not None:
     on_trained(trained)
   return final_evaluation(
@@ -756,6 +900,25 @@ def success_table(
   return table, data
 
 
+@dataclasses.dataclass
+class _Report:
+  """What every section of `write_report` reads: the results by (task, method), the row and
+  column order, and `path(name)`, which records each file written."""
+
+  results: Sequence[dict[str, Any]]
+  tasks: list[str]
+  methods: list[str]
+  summaries: dict[tuple[str, str], dict[str, Any]]
+  res: dict[tuple[str, str], dict[str, Any]]
+  keys: list[tuple[str, str]]
+  out: str
+  paths: dict[str, str]
+
+  def path(self, name: str) -> str:
+    self.paths[name] = os.path.join(self.out, name)
+    return self.paths[name]
+
+
 def write_report(
   results: Sequence[dict[str, Any]],
   out: str,
@@ -764,8 +927,6 @@ def write_report(
   skipped: Sequence[str] = (),
 ) -> dict[str, str]:
   """Writes the tables and figures for ``results`` into ``out``; returns name -> path."""
-  from impjax import plots
-
   os.makedirs(out, exist_ok=True)
   tasks = [t for t in PAPER_TASKS if any(r["task"] == t for r in results)]
   tasks += sorted({r["task"] for r in results} - set(tasks))  # e.g. the toy env in tests
@@ -775,13 +936,22 @@ def write_report(
   columns = tasks + [t for t in skipped if t not in tasks]
   summaries = {(r["task"], r["method"]): summarize(r) for r in results}
   res = {(r["task"], r["method"]): r for r in results}
-  paths: dict[str, str] = {}
+  keys = [(t, m) for t in tasks for m in methods if (t, m) in res]
+  rp = _Report(results, tasks, methods, summaries, res, keys, out, paths={})
+  _report_success(rp, columns)
+  _report_time_to_success(rp)
+  f_mean, f_std = _report_forces(rp)
+  _report_compositionality(rp)
+  _report_curves(rp)
+  _report_stiffness(rp)
+  if ablation:
+    _report_ablation(rp, f_mean, f_std)
+  return rp.paths
 
-  def path(name: str) -> str:
-    paths[name] = os.path.join(out, name)
-    return paths[name]
 
-  # Success table (Markdown + JSON).
+def _report_success(rp: _Report, columns: list[str]) -> None:
+  """Success table (Markdown + JSON)."""
+  results, methods, path = rp.results, rp.methods, rp.path
   table, data = success_table(results, columns, methods)
   with open(path("success_table.md"), "w") as f:
     f.write("# Success rates (%), simulation\n\n")
@@ -792,7 +962,10 @@ def write_report(
     )
   _dump(path("success_table.json"), data)
 
-  # Time-to-success: env steps and wall-clock to the target success rate, per seed.
+
+def _report_time_to_success(rp: _Report) -> None:
+  """Time-to-success: env steps and wall-clock to the target success rate, per seed."""
+  results, path = rp.results, rp.path
   tts_rows = [r for r in results if "time_to_success" in r]
   if tts_rows:
     lines = [
@@ -821,7 +994,12 @@ def write_report(
       )
     _dump(path("time_to_success.json"), tts_data)
 
-  # Max interaction force: mean ± std over successful episodes (all seeds).
+
+def _report_forces(rp: _Report) -> tuple[dict, dict]:
+  """Max interaction force: mean ± std over successful episodes (all seeds)."""
+  from impjax import plots
+
+  tasks, methods, summaries, path = rp.tasks, rp.methods, rp.summaries, rp.path
   f_mean = {
     t: {m: summaries[(t, m)]["force_mean"] for m in methods if (t, m) in summaries} for t in tasks
   }
@@ -852,9 +1030,21 @@ def write_report(
       for t in tasks
     },
   )
+  return f_mean, f_std
 
-  # Compositionality + 5 sample sequences per (task, method).
-  keys = [(t, m) for t in tasks for m in methods if (t, m) in res]
+
+def _report_compositionality(rp: _Report) -> None:
+  """Compositionality + 5 sample sequences per (task, method)."""
+  from impjax import plots
+
+  tasks, methods, summaries, res, keys, path = (
+    rp.tasks,
+    rp.methods,
+    rp.summaries,
+    rp.res,
+    rp.keys,
+    rp.path,
+  )
   names = list(dict.fromkeys(n for k in keys for n in res[k]["primitive_names"]))
   plots.sequence_rows(
     {f"{t} / {m}": res[(t, m)]["samples"] for t, m in keys},
@@ -880,7 +1070,19 @@ def write_report(
     },
   )
 
-  # Learning curves with the convergence point, and the same evals' success rate.
+
+def _report_curves(rp: _Report) -> None:
+  """Learning curves with the convergence point, and the same evals' success rate."""
+  from impjax import plots
+
+  tasks, methods, summaries, res, keys, path = (
+    rp.tasks,
+    rp.methods,
+    rp.summaries,
+    rp.res,
+    rp.keys,
+    rp.path,
+  )
   panels: dict[str, dict[str, dict]] = {}
   success_panels: dict[str, dict[str, dict]] = {}
   for t, m in keys:
@@ -914,7 +1116,12 @@ def write_report(
     {t: {m: summaries[(t, m)]["learning"] for m in methods if (t, m) in res} for t in tasks},
   )
 
-  # Stiffness profiles of one traced episode each.
+
+def _report_stiffness(rp: _Report) -> None:
+  """Stiffness profiles of one traced episode each."""
+  from impjax import plots
+
+  res, keys, path = rp.res, rp.keys, rp.path
   profiles = {
     f"{t} / {m} (seed {res[(t, m)]['stiffness_profile']['seed']})": {
       "stiffness": res[(t, m)]["stiffness_profile"]["stiffness"],
@@ -930,41 +1137,45 @@ def write_report(
       profiles, path=path("stiffness_profiles.png"), control_dt=dts.pop() if len(dts) == 1 else None
     )
 
-  if ablation:
-    for t in tasks:
-      conv = {
-        m: summaries[(t, m)]["learning"].get("convergence", {}).get("env_steps", math.nan)
-        for m in methods
-        if (t, m) in summaries
+
+def _report_ablation(rp: _Report, f_mean: dict, f_std: dict) -> None:
+  """Ablation (appendix A): convergence and forces per method, one panel per task."""
+  from impjax import plots
+
+  tasks, methods, summaries, path = rp.tasks, rp.methods, rp.summaries, rp.path
+  for t in tasks:
+    conv = {
+      m: summaries[(t, m)]["learning"].get("convergence", {}).get("env_steps", math.nan)
+      for m in methods
+      if (t, m) in summaries
+    }
+    plots.ablation_panels(
+      conv, f_mean[t], f_std[t], path=path("ablation.png"), title=f"Ablation on {t}"
+    )
+    lines = [
+      f"# Ablation (appendix A) on {t}",
+      "",
+      "| | success (%) | convergence (env steps) | convergence (s) | max force (N) |",
+      "|---|---|---|---|---|",
+    ]
+    rows = {}
+    for m in conv:
+      s = summaries[(t, m)]
+      c = s["learning"].get("convergence", {})
+      rows[m] = {
+        "success_mean": s["success_mean"],
+        "success_std": s["success_std"],
+        "convergence_env_steps": c.get("env_steps", math.nan),
+        "convergence_wall_s": c.get("wall_s", math.nan),
+        "force_mean": s["force_mean"],
+        "force_std": s["force_std"],
       }
-      plots.ablation_panels(
-        conv, f_mean[t], f_std[t], path=path("ablation.png"), title=f"Ablation on {t}"
+      r = rows[m]
+      lines.append(
+        f"| {ROW_LABELS.get(m, m)} | {_cell(r['success_mean'], r['success_std'])} | "
+        f"{r['convergence_env_steps']:.3g} | {r['convergence_wall_s']:.0f} | "
+        f"{_cell(r['force_mean'], r['force_std'])} |"
       )
-      lines = [
-        f"# Ablation (appendix A) on {t}",
-        "",
-        "| | success (%) | convergence (env steps) | convergence (s) | max force (N) |",
-        "|---|---|---|---|---|",
-      ]
-      rows = {}
-      for m in conv:
-        s = summaries[(t, m)]
-        c = s["learning"].get("convergence", {})
-        rows[m] = {
-          "success_mean": s["success_mean"],
-          "success_std": s["success_std"],
-          "convergence_env_steps": c.get("env_steps", math.nan),
-          "convergence_wall_s": c.get("wall_s", math.nan),
-          "force_mean": s["force_mean"],
-          "force_std": s["force_std"],
-        }
-        r = rows[m]
-        lines.append(
-          f"| {ROW_LABELS.get(m, m)} | {_cell(r['success_mean'], r['success_std'])} | "
-          f"{r['convergence_env_steps']:.3g} | {r['convergence_wall_s']:.0f} | "
-          f"{_cell(r['force_mean'], r['force_std'])} |"
-        )
-      with open(path("ablation.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-      _dump(path("ablation.json"), {"task": t, "methods": rows})
-  return paths
+    with open(path("ablation.md"), "w") as f:
+      f.write("\n".join(lines) + "\n")
+    _dump(path("ablation.json"), {"task": t, "methods": rows})
