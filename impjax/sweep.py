@@ -111,54 +111,51 @@ RUN_CHECKS: dict[str, v.Kind] = {
 }
 
 
-def run(args: argparse.Namespace) -> int:
+def _setup(args: argparse.Namespace) -> tuple[Any, Any, list, list, dict, dict, str]:
+  """Checks ``args`` and builds the env: (env, sac, betas, gammas, env overrides, SAC
+  overrides, out). Bad input raises ValueError (`run` prints it as the verb's error)."""
   from impjax.cli_args import parse_overrides
   from impjax.methods import get_method
   from impjax.train_cli import check_devices
 
-  try:
-    v.check_args(args, RUN_CHECKS, skip_none=("eval_every",))
-    betas = parse_grid(args.beta, "beta")
-    gammas = parse_grid(args.gamma, "gamma")
-    for what, values in (("beta", betas), ("gamma", gammas)):
-      if min(values) < 0:
-        raise ValueError(f"--{what} values must be >= 0, got {min(values):g}")
-    method = get_method(args.method)
-    env_overrides = parse_overrides(args.env, "env")
-    sac_overrides = parse_overrides(args.sac, "SAC")
-  except ValueError as e:
-    return _error(str(e))
+  v.check_args(args, RUN_CHECKS, skip_none=("eval_every",))
+  betas = parse_grid(args.beta, "beta")
+  gammas = parse_grid(args.gamma, "gamma")
+  for what, values in (("beta", betas), ("gamma", gammas)):
+    if min(values) < 0:
+      raise ValueError(f"--{what} values must be >= 0, got {min(values):g}")
+  method = get_method(args.method)
+  env_overrides = parse_overrides(args.env, "env")
+  sac_overrides = parse_overrides(args.sac, "SAC")
   if not method.adaptive:
-    return _error(
+    raise ValueError(
       f"method {args.method!r} has no adaptive controller, so beta/gamma change nothing; "
       "sweep imp-hrl or case1"
     )
   if "method" in env_overrides:
-    return _error("--env method=... is not an env option here: use --method")
+    raise ValueError("--env method=... is not an env option here: use --method")
   for key in ("beta", "gamma", "adaptive"):
     if key in env_overrides:
-      return _error(f"--env {key}=... conflicts with the sweep; use --beta/--gamma")
+      raise ValueError(f"--env {key}=... conflicts with the sweep; use --beta/--gamma")
   import envs_mjx
 
   if args.task not in envs_mjx.names():
-    return _error(
+    raise ValueError(
       f"task {args.task!r} is not registered (available: {', '.join(envs_mjx.names())})"
     )
   out = args.out or os.path.join("runs", f"sweep-{args.task}-{args.method}-s{args.seed}")
   if os.path.exists(os.path.join(out, "sweep.json")):
-    return _error(f"{out} already holds a sweep; pass another --out")
+    raise ValueError(f"{out} already holds a sweep; pass another --out")
 
   import jax
 
   from impjax.agents import config as sac_config
 
-  try:  # the configs first: building the env takes seconds
-    envs_mjx.default_config(args.task, method=args.method, **env_overrides)
-    sac = sac_config.get_config(args.preset, **sac_overrides)
-    check_devices(args.num_envs, sac, jax.device_count())
-    env = envs_mjx.make(args.task, method=args.method, **env_overrides)
-  except ValueError as e:
-    return _error(str(e))
+  # The configs first: building the env takes seconds.
+  envs_mjx.default_config(args.task, method=args.method, **env_overrides)
+  sac = sac_config.get_config(args.preset, **sac_overrides)
+  check_devices(args.num_envs, sac, jax.device_count())
+  env = envs_mjx.make(args.task, method=args.method, **env_overrides)
   ctrl = env.config.controller
   if args.relative:
     betas = [b * ctrl.beta for b in betas]
@@ -169,6 +166,14 @@ def run(args: argparse.Namespace) -> int:
       f"gamma {ctrl.gamma:g}); --relative makes them multiples of the defaults",
       file=sys.stderr,
     )
+  return env, sac, betas, gammas, env_overrides, sac_overrides, out
+
+
+def run(args: argparse.Namespace) -> int:
+  try:
+    env, sac, betas, gammas, env_overrides, sac_overrides, out = _setup(args)
+  except ValueError as e:
+    return _error(str(e))
   horizon = env.config.horizon
   t0 = time.time()
 
@@ -218,6 +223,32 @@ def run(args: argparse.Namespace) -> int:
     + f" to {out}"
   )
   return 0
+
+
+def _point_rows(points: list[tuple[float, float]], metrics: dict) -> list[dict[str, float]]:
+  """One row per grid point: its (beta, gamma) and final eval / training metrics (NaN where the
+  metrics lack a key)."""
+  import numpy as np
+
+  def col(key: str) -> list[float]:
+    v = metrics.get(key)
+    return [math.nan] * len(points) if v is None else [float(x) for x in np.ravel(v)]
+
+  cols = {
+    "success": col("eval/episode_success"),
+    "max_force_mean": col("eval/max_contact_force_success_mean"),
+    "max_force_std": col("eval/max_contact_force_success_std"),
+    "max_force_all_mean": col("eval/max_contact_force_mean"),
+    "episode_return": col("eval/episode_return"),
+    "critic_loss": col("training/critic_loss"),
+    "actor_loss": col("training/actor_loss"),
+    "nonfinite": col("training/nonfinite"),
+  }
+  rows = [
+    {"beta": float(b), "gamma": float(g), **{k: v[i] for k, v in cols.items()}}
+    for i, (b, g) in enumerate(points)
+  ]
+  return rows
 
 
 def run_sweep(
@@ -288,27 +319,10 @@ def run_sweep(
   )
   wall = time.time() - t0
 
-  def col(key: str) -> list[float]:
-    v = metrics.get(key)
-    return [math.nan] * len(points) if v is None else [float(x) for x in np.ravel(v)]
-
   if not curves["env_steps"]:  # zero epochs: nothing was evaluated
     final = eval_fn(params, 0)
     metrics = {**metrics, **final}
-  cols = {
-    "success": col("eval/episode_success"),
-    "max_force_mean": col("eval/max_contact_force_success_mean"),
-    "max_force_std": col("eval/max_contact_force_success_std"),
-    "max_force_all_mean": col("eval/max_contact_force_mean"),
-    "episode_return": col("eval/episode_return"),
-    "critic_loss": col("training/critic_loss"),
-    "actor_loss": col("training/actor_loss"),
-    "nonfinite": col("training/nonfinite"),
-  }
-  rows = [
-    {"beta": float(b), "gamma": float(g), **{k: v[i] for k, v in cols.items()}}
-    for i, (b, g) in enumerate(points)
-  ]
+  rows = _point_rows(points, metrics)
   return {
     "betas": [float(b) for b in betas],
     "gammas": [float(g) for g in gammas],

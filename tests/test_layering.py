@@ -19,8 +19,6 @@ LONG_FUNCTIONS: dict[str, int] = {
   "impjax/agents/acting.py:make_evaluator": 107,
   "impjax/agents/train.py:make_sgd_step": 112,
   "impjax/agents/train.py:train": 278,
-  "impjax/sweep.py:run": 107,
-  "impjax/sweep.py:run_sweep": 101,
   "impjax/train_cli.py:_train": 187,
 }
 
