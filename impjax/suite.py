@@ -98,7 +98,7 @@ def finished(run_dir: str) -> bool:
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
   """Trains (or resumes) one suite run, then evaluates it; returns the eval.json contents."""
-  from impjax import checkpoint, eval_cli, train_cli
+  from impjax import checkpoint, eval_cli, train_run
   from impjax.run_logging import read_metrics
 
   resume = checkpoint.latest_step(run_dir) is not None
@@ -113,7 +113,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     rows[-1].get("training/stopped_early") or rows[-1].get("training/env_steps", 0) >= run.env_steps
   )
   if not done_training:
-    code = train_cli._train(
+    code = train_run.train_run(
       cfg, run_dir, resume=resume, progress=progress, stop_at_success=run.stop_at_success
     )
     if code != 0:

@@ -19,7 +19,6 @@ LONG_FUNCTIONS: dict[str, int] = {
   "impjax/agents/acting.py:make_evaluator": 107,
   "impjax/agents/train.py:make_sgd_step": 112,
   "impjax/agents/train.py:train": 278,
-  "impjax/train_cli.py:_train": 187,
 }
 
 

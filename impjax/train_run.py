@@ -1,0 +1,313 @@
+"""A training run in a run folder (the library side of ``impjax train``; `impjax.suite` uses it
+too): the run's configs and device checks, then `train_run`, which trains with the folder's
+config.json, metrics log, progress bar, checkpoints, best params and resume.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from typing import Any
+
+from impjax import validation as v
+from impjax.run_logging import (
+  BestEval,
+  LazyRunLogger,
+  best_success,
+  supersede_rows,
+  walltime_at,
+)
+
+
+def _error(msg: str) -> int:
+  print(f"impjax train: error: {msg}", file=sys.stderr)
+  return 2
+
+
+def build_configs(run_cfg: dict) -> tuple[Any, Any]:
+  """(TaskConfig, SACConfig) of a run's settings, checked; builds no env and starts no JAX."""
+  import envs_mjx
+  from impjax.agents import config as sac_config
+
+  if "method" in run_cfg["env_overrides"]:
+    raise ValueError("--env method=... is not an env option here: use --method")
+  if run_cfg["preset"] != "auto" and run_cfg["preset"] not in sac_config.PRESETS:
+    # Before the env: the cheaper message first.
+    raise ValueError(
+      f"unknown SAC preset {run_cfg['preset']!r}; valid: auto, {', '.join(sac_config.PRESETS)}"
+    )
+  env_cfg = envs_mjx.default_config(
+    run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"]
+  )
+  sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
+  if "prefill_env_steps" not in run_cfg["sac_overrides"]:
+    # A short run should not spend its whole budget prefilling: cap it at a tenth.
+    sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  return env_cfg, sac
+
+
+def check_devices(num_envs: int, sac: Any, device_count: int) -> None:
+  """Envs, batch and replay are split over devices: each must split evenly (before any work)."""
+  v.check_divisible(
+    {
+      "--num-envs": num_envs,
+      "batch_size": sac.batch_size,
+      "replay_capacity": sac.replay_capacity,
+    },
+    device_count,
+  )
+  if sac.replay_capacity < num_envs:
+    raise ValueError(
+      f"replay_capacity={sac.replay_capacity} is below --num-envs {num_envs}; raise it"
+    )
+
+
+def train_run(
+  run_cfg: dict,
+  out: str,
+  *,
+  resume: bool,
+  progress: bool,
+  stop_at_success: float | None = None,
+  time_limit_s: float | None = None,
+) -> int:
+  """Trains the run ``run_cfg`` into ``out`` (``resume``: from its latest checkpoint); returns
+  the verb's exit status (0 done, 1 stopped with the reason on stderr, 2 bad input, 130
+  interrupted)."""
+  import jax
+
+  import envs_mjx
+  import impjax
+  from impjax import checkpoint
+  from impjax.agents import config as sac_config
+  from impjax.agents import train as sac_train
+  from impjax.metrics import reaches_target
+  from impjax.startup import StartupTimer
+
+  startup = StartupTimer(impjax.START_TIME)
+  if resume and checkpoint.latest_step(out) is None:
+    return _error(f"{out} has no checkpoint to resume from")
+  startup.enter("build")
+  env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
+  _, sac = build_configs(run_cfg)
+  if not resume:
+    if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
+      run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
+    run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
+    checkpoint.write_config(out, run_cfg)
+  num_envs = run_cfg["num_envs"]
+  # Eval cadence: --eval-every (epochs) wins, else --eval-every-steps, else the preset's.
+  eval_every = run_cfg.get("eval_every") or sac.epochs_for(
+    run_cfg.get("eval_every_steps") or sac.eval_every_env_steps, num_envs
+  )
+  horizon = env.config.horizon
+  eval_fn = sac_train.make_eval_fn(
+    env,
+    sac,
+    num_envs=run_cfg["eval_envs"],
+    num_control_steps=horizon + max(env.config.primitives.max_calls),
+    seed=run_cfg["seed"] + 10_000,
+  )
+
+  total = run_cfg["env_steps"]
+  hooks = _RunHooks(out, total, progress, startup)
+  try:
+    _, params, metrics = sac_train.train(
+      env,
+      sac,
+      num_envs=num_envs,
+      seed=run_cfg["seed"],
+      num_env_steps=total,
+      progress_fn=hooks.progress_fn,
+      eval_fn=eval_fn,
+      eval_every=eval_every,
+      checkpoint_fn=hooks.params_fn,
+      checkpoint_every=eval_every,
+      state_checkpoint_fn=hooks.state_fn,
+      restore_state_fn=hooks.restore_fn if resume else None,
+      time_limit_s=time_limit_s,
+      status_fn=hooks.status_fn,
+      stop_fn=(
+        (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
+        if stop_at_success is not None
+        else None
+      ),
+    )
+  except (
+    checkpoint.CheckpointReadError,
+    OSError,
+    sac_train.NonFiniteLossError,
+    KeyboardInterrupt,
+  ) as e:
+    return hooks.stopped(e)
+  hooks.close()
+  return _report_done(metrics, total, out, hooks.t_start, stop_at_success, time_limit_s)
+
+
+class _RunHooks:
+  """`train`'s callbacks for a run folder: the metrics log (with the wall-clock continued across
+  resumes), the progress bar or log lines, start-up phases, params/best/state checkpoints and
+  the restore that supersedes log records past the checkpoint."""
+
+  def __init__(self, out: str, total: int, progress: bool, startup: Any):
+    from tqdm import tqdm
+
+    self.out, self.total, self.progress, self.startup = out, total, progress, startup
+    # Wall-clock across resumes: `training/walltime` restarts with each process, so the log
+    # also gets `training/walltime_total`, continued from the checkpointed epoch's record (set
+    # when the checkpoint is restored: a damaged latest one falls back to the one before).
+    self.walltime_offset = 0.0
+    self.logger = LazyRunLogger(out)
+    self.bar = tqdm(
+      total=total, unit="step", disable=not progress, dynamic_ncols=True, smoothing=0.1
+    )
+    self.last: dict[str, Any] = {"steps": 0}
+    self.t_start = time.time()
+    self.best = BestEval()
+
+  def status_fn(self, phase: str) -> None:
+    from tqdm import tqdm
+
+    startup, bar, progress, t_start, out = (
+      self.startup, self.bar, self.progress, self.t_start, self.out
+    )  # fmt: skip
+    if not startup.enter(phase):
+      return
+    if phase != "training":
+      bar.set_description(startup.label(phase))
+      if not progress:
+        print(f"[{time.time() - t_start:7.1f}s] {startup.label(phase)}", flush=True)
+      return
+    bar.set_description("training")
+    info = startup.breakdown()
+    with open(os.path.join(out, "startup.json"), "w") as f:
+      json.dump(info, f, indent=1)
+    tqdm.write(startup.describe(), file=sys.stdout)
+
+  def progress_fn(self, env_steps: int, metrics: dict) -> None:
+    if "eval/episode_success" in metrics:
+      self.best.update(metrics["eval/episode_success"])
+    metrics = {
+      **metrics,
+      "training/walltime_total": self.walltime_offset + metrics.get("training/walltime", 0.0),
+    }
+    self.logger.log(env_steps, metrics)
+    self.bar.update(env_steps - self.last["steps"])
+    self.last["steps"] = env_steps
+    post = {
+      "sps": f"{metrics.get('training/sps', float('nan')):.0f}",
+      "reward": f"{metrics.get('training/primitive_reward', float('nan')):.2f}",
+    }
+    if "eval/episode_success" in metrics:
+      self.last["eval"] = metrics["eval/episode_success"]
+    if "eval" in self.last:
+      post["eval_success"] = f"{self.last['eval']:.2f}"
+    self.bar.set_postfix(post)
+    if not self.progress:
+      print(
+        f"[{time.time() - self.t_start:7.1f}s] steps {env_steps}/{self.total} "
+        + " ".join(f"{k}={v}" for k, v in post.items()),
+        flush=True,
+      )
+
+  def params_fn(self, epoch: int, env_steps: int, params) -> None:
+    from impjax import checkpoint
+
+    checkpoint.save_tree(self.out, "params", epoch, params)
+    if self.best.take_improvement():
+      checkpoint.save_tree(self.out, "best", epoch, params, keep=1)
+
+  def state_fn(self, epoch: int, env_steps: int, state) -> None:
+    from impjax import checkpoint
+
+    checkpoint.save_tree(self.out, "checkpoints", epoch, {"state": state, "env_steps": env_steps})
+
+  def restore_fn(self, like):
+    from impjax import checkpoint
+
+    epoch, tree = checkpoint.restore_latest(
+      self.out, "checkpoints", {"state": like, "env_steps": 0}, on_skip=checkpoint.warn_skipped
+    )
+    logged = supersede_rows(self.out, epoch)
+    self.walltime_offset = walltime_at(logged, epoch)
+    self.best.best = best_success(logged)
+    return tree["state"], int(tree["env_steps"])
+
+  def close(self) -> None:
+    self.bar.close()
+    self.logger.close()
+
+  def stopped(self, e: BaseException) -> int:
+    """Closes the bar and log after `train` raised ``e``; says why and how to go on."""
+    from impjax import checkpoint
+    from impjax.agents import train as sac_train
+
+    out, bar, logger = self.out, self.bar, self.logger
+    if isinstance(e, checkpoint.CheckpointReadError):
+      bar.close()
+      logger.close()
+      return _error(f"cannot resume: {e}")
+    if isinstance(e, OSError):  # a full disk, while checkpointing or logging
+      bar.close()
+      with contextlib.suppress(OSError):
+        logger.close()
+      kept = checkpoint.latest_step(out)
+      print(
+        f"impjax train: stopped: {e}. "
+        + (
+          f"The checkpoints up to epoch {kept} are intact: free some space, then continue with "
+          f"impjax train --out {out} --resume"
+          if kept is not None
+          else "No checkpoint was written yet."
+        ),
+        file=sys.stderr,
+      )
+      return 1
+    if isinstance(e, sac_train.NonFiniteLossError):
+      bar.close()
+      with contextlib.suppress(OSError):
+        checkpoint.save_tree(out, "params", e.epoch, e.params)
+      logger.close()
+      print(
+        f"impjax train: stopped: {e}. Saved the last good parameters to {out}/params/{e.epoch}. "
+        "Lower the learning rates (--sac policy_learning_rate=...) or the reward scale.",
+        file=sys.stderr,
+      )
+      return 1
+    if isinstance(e, KeyboardInterrupt):
+      bar.close()
+      logger.close()
+      print(f"\ninterrupted; continue with: impjax train --out {out} --resume", file=sys.stderr)
+      return 130
+    raise e
+
+
+def _report_done(
+  metrics: dict,
+  total: int,
+  out: str,
+  t_start: float,
+  stop_at_success: float | None,
+  time_limit_s: float | None,
+) -> int:
+  """The run's last lines: why it stopped early (if it did), steps, time, final success."""
+  from impjax.metrics import reaches_target
+
+  success = metrics.get("eval/episode_success", math.nan)
+  if metrics.get("training/stopped_early"):
+    why = (
+      f"eval success reached {stop_at_success}"
+      if stop_at_success is not None and reaches_target(success, stop_at_success)
+      else f"time limit {time_limit_s} s"
+    )
+    print(f"stopped early: {why}")
+  print(
+    f"done: {metrics.get('training/env_steps', total)} env steps in "
+    f"{time.time() - t_start:.0f} s; final eval success {success:.2f}; run folder {out}"
+  )
+  return 0
