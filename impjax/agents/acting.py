@@ -183,6 +183,47 @@ class _EvalCarry:
   running: jax.Array  # [N] index of the primitive running (latched at its decision)
 
 
+def _eval_carry0(state: Any, num_envs: int, num_control_steps: int) -> _EvalCarry:
+  """The evaluator's scan carry at the first control step (fresh resets ``state``)."""
+  return _EvalCarry(
+    env_state=state,
+    active=jnp.ones((num_envs,), bool),
+    episode_return=jnp.zeros((num_envs,)),
+    length=jnp.zeros((num_envs,), jnp.int32),
+    calls=jnp.zeros((num_envs,), jnp.int32),
+    success=jnp.zeros((num_envs,)),
+    calls_to_success=jnp.zeros((num_envs,), jnp.int32),
+    max_contact_force=jnp.zeros((num_envs,)),
+    sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
+    stiffness_sum=jnp.zeros(
+      (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
+    ),
+    running=jnp.zeros((num_envs,), jnp.int32),
+  )
+
+
+def _eval_outputs(carry: _EvalCarry, trace: Any) -> dict[str, jax.Array]:
+  """The evaluator's per-env results from its final carry (and per-step ``trace`` if any)."""
+  extra = {}
+  if trace is not None:
+    extra = {
+      "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
+      "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
+    }
+  return {
+    **extra,
+    "success": carry.success,
+    "episode_return": carry.episode_return,
+    "episode_length": carry.length,
+    "primitive_calls": carry.calls,
+    "max_contact_force": carry.max_contact_force,
+    "finished": ~carry.active,
+    "primitive_sequence": carry.sequence,
+    "calls_to_success": carry.calls_to_success,
+    "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
+  }
+
+
 def make_evaluator(
   env: PrimitiveEnv,
   networks: networks_lib.HybridSACNetworks,
@@ -215,21 +256,7 @@ def make_evaluator(
     key_reset, key_roll = jax.random.split(key)
     state = batched(env, "reset")(jax.random.split(key_reset, num_envs))
     state = set_info(state, info or {})
-    carry = _EvalCarry(
-      env_state=state,
-      active=jnp.ones((num_envs,), bool),
-      episode_return=jnp.zeros((num_envs,)),
-      length=jnp.zeros((num_envs,), jnp.int32),
-      calls=jnp.zeros((num_envs,), jnp.int32),
-      success=jnp.zeros((num_envs,)),
-      calls_to_success=jnp.zeros((num_envs,), jnp.int32),
-      max_contact_force=jnp.zeros((num_envs,)),
-      sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
-      stiffness_sum=jnp.zeros(
-        (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
-      ),
-      running=jnp.zeros((num_envs,), jnp.int32),
-    )
+    carry = _eval_carry0(state, num_envs, num_control_steps)
 
     def body(c: _EvalCarry, step_key):
       s = c.env_state
@@ -270,24 +297,7 @@ def make_evaluator(
       return new, trace
 
     carry, trace = jax.lax.scan(body, carry, jax.random.split(key_roll, num_control_steps))
-    extra = {}
-    if record_trace:
-      extra = {
-        "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
-        "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
-      }
-    return {
-      **extra,
-      "success": carry.success,
-      "episode_return": carry.episode_return,
-      "episode_length": carry.length,
-      "primitive_calls": carry.calls,
-      "max_contact_force": carry.max_contact_force,
-      "finished": ~carry.active,
-      "primitive_sequence": carry.sequence,
-      "calls_to_success": carry.calls_to_success,
-      "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
-    }
+    return _eval_outputs(carry, trace if record_trace else None)
 
   return jax.jit(evaluate)
 
