@@ -12,6 +12,7 @@ after reset and auto-resets keep them, so one batch can hold envs with different
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -321,3 +322,55 @@ def summarize_eval(result: dict[str, Any], prefix: str = "eval/") -> dict[str, f
     f"{prefix}max_contact_force_mean": float(force.mean()),
     f"{prefix}finished_fraction": float(np.mean(r["finished"])),
   }
+
+
+def make_eval_fn(
+  env: PrimitiveEnv,
+  networks: networks_lib.HybridSACNetworks,
+  *,
+  num_envs: int,
+  num_control_steps: int,
+  seed: int = 0,
+  deterministic: bool = True,
+  replica_info: Mapping[str, Any] | None = None,
+  num_replicas: int | None = None,
+) -> Callable[[Any, int], dict[str, Any]]:
+  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries.
+
+  For replicated training give the same `replica_info` as `train` (or just `num_replicas`,
+  e.g. for seeds only): params then carry a leading G axis, replica g is evaluated with its
+  envs' `info` set to `replica_info[k][g]` (on the same episodes as every other replica), and
+  every summary is a float64 array `[G]`.
+  """
+  evaluator = make_evaluator(
+    env,
+    networks,
+    num_envs=num_envs,
+    num_control_steps=num_control_steps,
+    deterministic=deterministic,
+  )
+  if replica_info is None and num_replicas is None:
+
+    def eval_fn(params: Any, epoch: int) -> dict[str, float]:
+      t0 = time.time()
+      key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+      out = summarize_eval(evaluator(params.policy, key))
+      out["eval/epoch_eval_time"] = time.time() - t0
+      return out
+
+    return eval_fn
+
+  info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
+  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
+
+  def replica_eval_fn(params: Any, epoch: int) -> dict[str, Any]:
+    t0 = time.time()
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+    results = jax.device_get(batched(params.policy, key, info))
+    count = jax.tree.leaves(params.policy)[0].shape[0]
+    rows = [summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
+    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    out["eval/epoch_eval_time"] = time.time() - t0
+    return out
+
+  return replica_eval_fn

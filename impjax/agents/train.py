@@ -627,42 +627,14 @@ def make_eval_fn(
   replica_info: Mapping[str, Any] | None = None,
   num_replicas: int | None = None,
 ) -> Callable[[AgentParams, int], dict[str, Any]]:
-  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries.
-
-  For replicated training give the same `replica_info` as `train` (or just `num_replicas`,
-  e.g. for seeds only): params then carry a leading G axis, replica g is evaluated with its
-  envs' `info` set to `replica_info[k][g]` (on the same episodes as every other replica), and
-  every summary is a float64 array `[G]`.
-  """
-  evaluator = acting.make_evaluator(
+  """`acting.make_eval_fn` with the networks `train` builds for ``config`` (see there)."""
+  return acting.make_eval_fn(
     env,
     make_networks(env, config),
     num_envs=num_envs,
     num_control_steps=num_control_steps,
+    seed=seed,
     deterministic=deterministic,
+    replica_info=replica_info,
+    num_replicas=num_replicas,
   )
-  if replica_info is None and num_replicas is None:
-
-    def eval_fn(params: AgentParams, epoch: int) -> dict[str, float]:
-      t0 = time.time()
-      key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-      out = acting.summarize_eval(evaluator(params.policy, key))
-      out["eval/epoch_eval_time"] = time.time() - t0
-      return out
-
-    return eval_fn
-
-  info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
-  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
-
-  def replica_eval_fn(params: AgentParams, epoch: int) -> dict[str, Any]:
-    t0 = time.time()
-    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-    results = jax.device_get(batched(params.policy, key, info))
-    count = jax.tree.leaves(params.policy)[0].shape[0]
-    rows = [acting.summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
-    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    out["eval/epoch_eval_time"] = time.time() - t0
-    return out
-
-  return replica_eval_fn
