@@ -152,6 +152,46 @@ def init_learner(
   )
 
 
+def _apply_gradients(
+  optimizers: Optimizers,
+  config: SACConfig,
+  learner: LearnerState,
+  grads: tuple[Params, Params, dict[str, jax.Array]],
+  pmean: Callable[[Any], Any],
+) -> LearnerState:
+  """The gradient update (Brax's `gradient_update_fn`): Adam steps on the `pmean`ed policy, Q
+  and temperature gradients, the alpha cap, then the Polyak target update."""
+  policy_grads, q_grads, alpha_grads = grads
+
+  def apply(optimizer, grads, opt_state, params):
+    updates, opt_state = optimizer.update(pmean(grads), opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+  policy_params, policy_opt = apply(
+    optimizers.policy, policy_grads, learner.policy_optimizer_state, learner.policy_params
+  )
+  q_params, q_opt = apply(optimizers.q, q_grads, learner.q_optimizer_state, learner.q_params)
+  log_alpha, alpha_opt = apply(
+    optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
+  )
+  if config.max_alpha is not None:
+    log_alpha = jax.tree.map(lambda la: jnp.minimum(la, math.log(config.max_alpha)), log_alpha)
+  tau = config.tau
+  target_q_params = jax.tree.map(
+    lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
+  )
+  return LearnerState(
+    policy_params=policy_params,
+    q_params=q_params,
+    target_q_params=target_q_params,
+    log_alpha=log_alpha,
+    policy_optimizer_state=policy_opt,
+    q_optimizer_state=q_opt,
+    alpha_optimizer_state=alpha_opt,
+    gradient_steps=learner.gradient_steps + 1,
+  )
+
+
 def make_sgd_step(
   networks: networks_lib.HybridSACNetworks,
   config: SACConfig,
@@ -173,10 +213,6 @@ def make_sgd_step(
 
   def pmean(x):
     return x if axis_name is None else jax.lax.pmean(x, axis_name)
-
-  def apply(optimizer, grads, opt_state, params):
-    updates, opt_state = optimizer.update(pmean(grads), opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
 
   def sgd_step(
     learner: LearnerState, transitions: Transition, key: jax.Array, env_steps: jax.Array
@@ -221,28 +257,8 @@ def make_sgd_step(
       target_p,
     )
 
-    policy_params, policy_opt = apply(
-      optimizers.policy, policy_grads, learner.policy_optimizer_state, learner.policy_params
-    )
-    q_params, q_opt = apply(optimizers.q, q_grads, learner.q_optimizer_state, learner.q_params)
-    log_alpha, alpha_opt = apply(
-      optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
-    )
-    if config.max_alpha is not None:
-      log_alpha = jax.tree.map(lambda la: jnp.minimum(la, math.log(config.max_alpha)), log_alpha)
-    tau = config.tau
-    target_q_params = jax.tree.map(
-      lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
-    )
-    new_learner = LearnerState(
-      policy_params=policy_params,
-      q_params=q_params,
-      target_q_params=target_q_params,
-      log_alpha=log_alpha,
-      policy_optimizer_state=policy_opt,
-      q_optimizer_state=q_opt,
-      alpha_optimizer_state=alpha_opt,
-      gradient_steps=learner.gradient_steps + 1,
+    new_learner = _apply_gradients(
+      optimizers, config, learner, (policy_grads, q_grads, alpha_grads), pmean
     )
     metrics = {
       "actor_loss": a_loss,
