@@ -329,6 +329,54 @@ def _host_metrics(m: Metrics, replicated: bool) -> dict[str, Any]:
   return {k: float(v) for k, v in m.items()}
 
 
+def _local_sizes(
+  config: SACConfig, num_envs: int, max_devices_per_host: int | None
+) -> tuple[list, int, int, int, int]:
+  """(local devices, their count, envs, batch and replay capacity per device); the global
+  sizes must split evenly over all devices of all processes."""
+  local_devices = jax.local_devices()[:max_devices_per_host]
+  local_count = len(local_devices)
+  device_count = local_count * jax.process_count()
+  for name, value in (
+    ("num_envs", num_envs),
+    ("batch_size", config.batch_size),
+    ("replay_capacity", config.replay_capacity),
+  ):
+    if value % device_count:
+      raise ValueError(f"{name}={value} is not divisible by the device count {device_count}")
+  local_envs = num_envs // device_count
+  local_batch = config.batch_size // device_count
+  local_capacity = config.replay_capacity // device_count
+  if local_capacity < local_envs:
+    raise ValueError(
+      f"replay capacity per device ({local_capacity}) is below the envs per device ({local_envs})"
+    )
+  return local_devices, local_count, local_envs, local_batch, local_capacity
+
+
+def _epoch_metrics(m: Metrics, prefill_metrics: Metrics, replicated: bool) -> Metrics:
+  """One epoch's host metrics as `training/*` (plus the prefill's): the mean primitive reward
+  per transition and the episode sums as per-episode means (NaN without episodes)."""
+  episodes = m.pop("episodes")
+  transitions = m.get("transitions", 0.0)
+  # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
+  # episode returns only arrive when an episode ends.
+  m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
+  sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
+  metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
+  metrics["training/episodes"] = episodes
+  for k, v in sums.items():
+    if replicated:
+      with np.errstate(invalid="ignore", divide="ignore"):
+        per_episode = np.where(episodes > 0, v / episodes, np.nan)
+    else:
+      per_episode = v / episodes if episodes else float("nan")
+    metrics[f"training/{k[: -len('_sum')]}"] = per_episode
+  if not replicated:
+    metrics["training/primitive_reward"] = float(metrics["training/primitive_reward"])
+  return metrics
+
+
 def train(
   env: PrimitiveEnv,
   config: SACConfig | None = None,
@@ -400,24 +448,9 @@ def train(
       f"env.action_size {env.action_size} != num_primitives {env.num_primitives} + "
       f"max_param_dim {env.max_param_dim}"
     )
-  local_devices = jax.local_devices()[:max_devices_per_host]
-  local_count = len(local_devices)
-  device_count = local_count * jax.process_count()
-  for name, value in (
-    ("num_envs", num_envs),
-    ("batch_size", config.batch_size),
-    ("replay_capacity", config.replay_capacity),
-  ):
-    if value % device_count:
-      raise ValueError(f"{name}={value} is not divisible by the device count {device_count}")
-  local_envs = num_envs // device_count
-  local_batch = config.batch_size // device_count
-  local_capacity = config.replay_capacity // device_count
-  if local_capacity < local_envs:
-    raise ValueError(
-      f"replay capacity per device ({local_capacity}) is below the envs per device ({local_envs})"
-    )
-
+  local_devices, local_count, local_envs, local_batch, local_capacity = _local_sizes(
+    config, num_envs, max_devices_per_host
+  )
   rollout_steps = config.rollout_steps(num_envs)
   steps_per_chunk = rollout_steps // config.num_chunks
   updates_per_chunk = config.updates_per_chunk()
@@ -549,23 +582,7 @@ def train(
     m = _host_metrics(jax.device_get(_unreplicate(m)), replicated)
     epoch_time = time.time() - t0
     env_steps += env_steps_per_epoch
-    episodes = m.pop("episodes")
-    transitions = m.get("transitions", 0.0)
-    # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
-    # episode returns only arrive when an episode ends.
-    m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
-    sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
-    metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
-    metrics["training/episodes"] = episodes
-    for k, v in sums.items():
-      if replicated:
-        with np.errstate(invalid="ignore", divide="ignore"):
-          per_episode = np.where(episodes > 0, v / episodes, np.nan)
-      else:
-        per_episode = v / episodes if episodes else float("nan")
-      metrics[f"training/{k[: -len('_sum')]}"] = per_episode
-    if not replicated:
-      metrics["training/primitive_reward"] = float(metrics["training/primitive_reward"])
+    metrics = _epoch_metrics(m, prefill_metrics, replicated)
     metrics.update(
       {
         "training/epoch": epoch + 1,
