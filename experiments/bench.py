@@ -1020,10 +1020,8 @@ def run(args: argparse.Namespace) -> int:
   global TIMING_LOCK
   check_args(args)
   TIMING_LOCK = args.timing_lock
-  if args.jobs > 1:  # before anything starts JAX: the workers own the device
-    from experiments import bench_jobs
-
-    return bench_jobs.run(args)
+  if args.jobs > 1:  # the --jobs driver sits above this module (experiments.bench_cli)
+    raise SystemExit("impjax bench: --jobs runs through `impjax bench` (experiments.bench_cli)")
 
   import jax
   import numpy as np

@@ -16,7 +16,7 @@ from impjax import _xla_flags  # noqa: F401  (before any JAX import)
 VERBS: dict[str, tuple[str, str]] = {
   "train": ("impjax.train_cli", "train a policy (IMP-HRL, MAPLE or an ablation)"),
   "eval": ("impjax.eval_cli", "evaluate a trained run"),
-  "bench": ("experiments.bench", "measure physics/control/primitive throughput"),
+  "bench": ("experiments.bench_cli", "measure physics/control/primitive throughput"),
   "render": ("impjax.render", "render a rollout to MP4 or PNG"),
   "fit-gains": ("impjax.gains_cli", "fit adaptive-controller beta/gamma from demonstrations"),
   "sweep": ("impjax.sweep", "train a beta/gamma grid at once"),

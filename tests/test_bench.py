@@ -3,7 +3,7 @@
 import json
 import pathlib
 
-from experiments import bench
+from experiments import bench, bench_cli
 
 
 def _rows():
@@ -168,7 +168,7 @@ def test_bad_task_sizes_and_env_are_clear_errors(capsys):
     (["--jobs", "2", "--env", "nope=1"], "--env: unknown env option 'nope'"),
   ):
     with pytest.raises(SystemExit, match=match):
-      bench.run(_parser().parse_args(argv))
+      bench_cli.run(_parser().parse_args(argv))
   with pytest.raises(SystemExit, match="--train-envs wants"):
     bench.train_batch_sizes(_parser().parse_args(["--train-envs", "x"]), [1])
 

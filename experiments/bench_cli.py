@@ -1,0 +1,34 @@
+"""``impjax bench``: the verb's entry point. One process runs :mod:`experiments.bench`;
+``--jobs N`` (N > 1) runs it in worker processes (:mod:`experiments.bench_jobs`, which drives
+``experiments.bench``). Dispatching here, above both, keeps the import arrows one way.
+
+    python -m experiments.bench_cli --all --jobs 4
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from experiments import bench
+from experiments.bench import RUN_CHECKS, add_arguments  # noqa: F401  (the verb's flags)
+
+
+def run(args: argparse.Namespace) -> int:
+  if args.jobs > 1:  # before anything starts JAX: the workers own the device
+    bench.check_args(args)
+    bench.TIMING_LOCK = args.timing_lock
+    from experiments import bench_jobs
+
+    return bench_jobs.run(args)
+  return bench.run(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="impjax bench", description=bench.__doc__.splitlines()[0])
+  add_arguments(parser)
+  return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+  sys.exit(main())
