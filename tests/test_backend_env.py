@@ -1,4 +1,4 @@
-"""The env's ``backend='c'`` option: control_step physics in MuJoCo C (``impjax.backend_c``).
+"""The env's ``backend='c'`` option: control_step physics in MuJoCo C (``envs_mjx.backend_c``).
 
 Checks that the C path gives the MJX path's free-space motion and adaptive stiffness, that a
 scripted Lift succeeds through the ``mjx.forward`` readout (obs, reward, contacts), that the
@@ -20,10 +20,10 @@ from conftest import PHYSICS_REACH_OVERRIDES
 from mujoco import mjx
 
 import envs_mjx
-from envs_mjx.base import FINGER_OPEN, HOME_QPOS
+from envs_mjx.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
 from envs_mjx.cleanup import CAN_HALF, JELLO_HALF
-from experiments import scripted as S
-from impjax.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
+from envs_mjx.panda import FINGER_OPEN, HOME_QPOS
+from impjax import scripted as S
 
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
 REACH_STEPS = 10
@@ -92,7 +92,7 @@ def test_lift_reach_c_matches_mjx(reach_rollouts):
 
 # ---- Lift: scripted grasp and lift in C ------------------------------------------------------
 def test_lift_c_scripted_grasp_lifts_the_cube():
-  """Grasp -> reach up (experiments.scripted.lift_script) succeeds on randomised resets."""
+  """Grasp -> reach up (impjax.scripted.lift_script) succeeds on randomised resets."""
   env = envs_mjx.make("lift", backend="c")
   keys = jax.random.split(jax.random.PRNGKey(5), 3)
   states = _jit_reset(env, keys)(keys)

@@ -3,7 +3,7 @@ asserted)."""
 
 import json
 
-from experiments import bench, bench_learner
+from experiments import bench, bench_cli, bench_learner
 
 
 def test_learner_rows_json_and_table(tmp_path, capsys):
@@ -13,7 +13,7 @@ def test_learner_rows_json_and_table(tmp_path, capsys):
   argv += ["--train-epochs", "2", "--json", str(path)]
   argv += ["--sac", "replay_capacity=256", "--sac", "updates_per_epoch=4", "--sac", "num_chunks=2"]
   argv += ["--sac", "batch_size=32"]  # the training rows' batch (the preset's is 8192)
-  assert bench.main(argv) == 0
+  assert bench_cli.main(argv) == 0
   out = json.loads(path.read_text())
   assert out["complete"] is True and "device" in out
   learner = [r for r in out["rows"] if r["backend"] == "learner"]

@@ -12,6 +12,7 @@ after reset and auto-resets keep them, so one batch can hold envs with different
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -183,6 +184,47 @@ class _EvalCarry:
   running: jax.Array  # [N] index of the primitive running (latched at its decision)
 
 
+def _eval_carry0(state: Any, num_envs: int, num_control_steps: int) -> _EvalCarry:
+  """The evaluator's scan carry at the first control step (fresh resets ``state``)."""
+  return _EvalCarry(
+    env_state=state,
+    active=jnp.ones((num_envs,), bool),
+    episode_return=jnp.zeros((num_envs,)),
+    length=jnp.zeros((num_envs,), jnp.int32),
+    calls=jnp.zeros((num_envs,), jnp.int32),
+    success=jnp.zeros((num_envs,)),
+    calls_to_success=jnp.zeros((num_envs,), jnp.int32),
+    max_contact_force=jnp.zeros((num_envs,)),
+    sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
+    stiffness_sum=jnp.zeros(
+      (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
+    ),
+    running=jnp.zeros((num_envs,), jnp.int32),
+  )
+
+
+def _eval_outputs(carry: _EvalCarry, trace: Any) -> dict[str, jax.Array]:
+  """The evaluator's per-env results from its final carry (and per-step ``trace`` if any)."""
+  extra = {}
+  if trace is not None:
+    extra = {
+      "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
+      "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
+    }
+  return {
+    **extra,
+    "success": carry.success,
+    "episode_return": carry.episode_return,
+    "episode_length": carry.length,
+    "primitive_calls": carry.calls,
+    "max_contact_force": carry.max_contact_force,
+    "finished": ~carry.active,
+    "primitive_sequence": carry.sequence,
+    "calls_to_success": carry.calls_to_success,
+    "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
+  }
+
+
 def make_evaluator(
   env: PrimitiveEnv,
   networks: networks_lib.HybridSACNetworks,
@@ -215,21 +257,7 @@ def make_evaluator(
     key_reset, key_roll = jax.random.split(key)
     state = batched(env, "reset")(jax.random.split(key_reset, num_envs))
     state = set_info(state, info or {})
-    carry = _EvalCarry(
-      env_state=state,
-      active=jnp.ones((num_envs,), bool),
-      episode_return=jnp.zeros((num_envs,)),
-      length=jnp.zeros((num_envs,), jnp.int32),
-      calls=jnp.zeros((num_envs,), jnp.int32),
-      success=jnp.zeros((num_envs,)),
-      calls_to_success=jnp.zeros((num_envs,), jnp.int32),
-      max_contact_force=jnp.zeros((num_envs,)),
-      sequence=jnp.full((num_envs, num_control_steps), -1, jnp.int32),
-      stiffness_sum=jnp.zeros(
-        (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
-      ),
-      running=jnp.zeros((num_envs,), jnp.int32),
-    )
+    carry = _eval_carry0(state, num_envs, num_control_steps)
 
     def body(c: _EvalCarry, step_key):
       s = c.env_state
@@ -270,24 +298,7 @@ def make_evaluator(
       return new, trace
 
     carry, trace = jax.lax.scan(body, carry, jax.random.split(key_roll, num_control_steps))
-    extra = {}
-    if record_trace:
-      extra = {
-        "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
-        "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
-      }
-    return {
-      **extra,
-      "success": carry.success,
-      "episode_return": carry.episode_return,
-      "episode_length": carry.length,
-      "primitive_calls": carry.calls,
-      "max_contact_force": carry.max_contact_force,
-      "finished": ~carry.active,
-      "primitive_sequence": carry.sequence,
-      "calls_to_success": carry.calls_to_success,
-      "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
-    }
+    return _eval_outputs(carry, trace if record_trace else None)
 
   return jax.jit(evaluate)
 
@@ -311,3 +322,55 @@ def summarize_eval(result: dict[str, Any], prefix: str = "eval/") -> dict[str, f
     f"{prefix}max_contact_force_mean": float(force.mean()),
     f"{prefix}finished_fraction": float(np.mean(r["finished"])),
   }
+
+
+def make_eval_fn(
+  env: PrimitiveEnv,
+  networks: networks_lib.HybridSACNetworks,
+  *,
+  num_envs: int,
+  num_control_steps: int,
+  seed: int = 0,
+  deterministic: bool = True,
+  replica_info: Mapping[str, Any] | None = None,
+  num_replicas: int | None = None,
+) -> Callable[[Any, int], dict[str, Any]]:
+  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries.
+
+  For replicated training give the same `replica_info` as `train` (or just `num_replicas`,
+  e.g. for seeds only): params then carry a leading G axis, replica g is evaluated with its
+  envs' `info` set to `replica_info[k][g]` (on the same episodes as every other replica), and
+  every summary is a float64 array `[G]`.
+  """
+  evaluator = make_evaluator(
+    env,
+    networks,
+    num_envs=num_envs,
+    num_control_steps=num_control_steps,
+    deterministic=deterministic,
+  )
+  if replica_info is None and num_replicas is None:
+
+    def eval_fn(params: Any, epoch: int) -> dict[str, float]:
+      t0 = time.time()
+      key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+      out = summarize_eval(evaluator(params.policy, key))
+      out["eval/epoch_eval_time"] = time.time() - t0
+      return out
+
+    return eval_fn
+
+  info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
+  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
+
+  def replica_eval_fn(params: Any, epoch: int) -> dict[str, Any]:
+    t0 = time.time()
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+    results = jax.device_get(batched(params.policy, key, info))
+    count = jax.tree.leaves(params.policy)[0].shape[0]
+    rows = [summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
+    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    out["eval/epoch_eval_time"] = time.time() - t0
+    return out
+
+  return replica_eval_fn

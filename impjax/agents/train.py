@@ -153,6 +153,46 @@ def init_learner(
   )
 
 
+def _apply_gradients(
+  optimizers: Optimizers,
+  config: SACConfig,
+  learner: LearnerState,
+  grads: tuple[Params, Params, dict[str, jax.Array]],
+  pmean: Callable[[Any], Any],
+) -> LearnerState:
+  """The gradient update (Brax's `gradient_update_fn`): Adam steps on the `pmean`ed policy, Q
+  and temperature gradients, the alpha cap, then the Polyak target update."""
+  policy_grads, q_grads, alpha_grads = grads
+
+  def apply(optimizer, grads, opt_state, params):
+    updates, opt_state = optimizer.update(pmean(grads), opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+  policy_params, policy_opt = apply(
+    optimizers.policy, policy_grads, learner.policy_optimizer_state, learner.policy_params
+  )
+  q_params, q_opt = apply(optimizers.q, q_grads, learner.q_optimizer_state, learner.q_params)
+  log_alpha, alpha_opt = apply(
+    optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
+  )
+  if config.max_alpha is not None:
+    log_alpha = jax.tree.map(lambda la: jnp.minimum(la, math.log(config.max_alpha)), log_alpha)
+  tau = config.tau
+  target_q_params = jax.tree.map(
+    lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
+  )
+  return LearnerState(
+    policy_params=policy_params,
+    q_params=q_params,
+    target_q_params=target_q_params,
+    log_alpha=log_alpha,
+    policy_optimizer_state=policy_opt,
+    q_optimizer_state=q_opt,
+    alpha_optimizer_state=alpha_opt,
+    gradient_steps=learner.gradient_steps + 1,
+  )
+
+
 def make_sgd_step(
   networks: networks_lib.HybridSACNetworks,
   config: SACConfig,
@@ -174,10 +214,6 @@ def make_sgd_step(
 
   def pmean(x):
     return x if axis_name is None else jax.lax.pmean(x, axis_name)
-
-  def apply(optimizer, grads, opt_state, params):
-    updates, opt_state = optimizer.update(pmean(grads), opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
 
   def sgd_step(
     learner: LearnerState, transitions: Transition, key: jax.Array, env_steps: jax.Array
@@ -222,28 +258,8 @@ def make_sgd_step(
       target_p,
     )
 
-    policy_params, policy_opt = apply(
-      optimizers.policy, policy_grads, learner.policy_optimizer_state, learner.policy_params
-    )
-    q_params, q_opt = apply(optimizers.q, q_grads, learner.q_optimizer_state, learner.q_params)
-    log_alpha, alpha_opt = apply(
-      optimizers.alpha, alpha_grads, learner.alpha_optimizer_state, learner.log_alpha
-    )
-    if config.max_alpha is not None:
-      log_alpha = jax.tree.map(lambda la: jnp.minimum(la, math.log(config.max_alpha)), log_alpha)
-    tau = config.tau
-    target_q_params = jax.tree.map(
-      lambda t, q: (1.0 - tau) * t + tau * q, learner.target_q_params, q_params
-    )
-    new_learner = LearnerState(
-      policy_params=policy_params,
-      q_params=q_params,
-      target_q_params=target_q_params,
-      log_alpha=log_alpha,
-      policy_optimizer_state=policy_opt,
-      q_optimizer_state=q_opt,
-      alpha_optimizer_state=alpha_opt,
-      gradient_steps=learner.gradient_steps + 1,
+    new_learner = _apply_gradients(
+      optimizers, config, learner, (policy_grads, q_grads, alpha_grads), pmean
     )
     metrics = {
       "actor_loss": a_loss,
@@ -312,6 +328,54 @@ def _host_metrics(m: Metrics, replicated: bool) -> dict[str, Any]:
   if replicated:
     return {k: np.asarray(v, np.float64) for k, v in m.items()}
   return {k: float(v) for k, v in m.items()}
+
+
+def _local_sizes(
+  config: SACConfig, num_envs: int, max_devices_per_host: int | None
+) -> tuple[list, int, int, int, int]:
+  """(local devices, their count, envs, batch and replay capacity per device); the global
+  sizes must split evenly over all devices of all processes."""
+  local_devices = jax.local_devices()[:max_devices_per_host]
+  local_count = len(local_devices)
+  device_count = local_count * jax.process_count()
+  for name, value in (
+    ("num_envs", num_envs),
+    ("batch_size", config.batch_size),
+    ("replay_capacity", config.replay_capacity),
+  ):
+    if value % device_count:
+      raise ValueError(f"{name}={value} is not divisible by the device count {device_count}")
+  local_envs = num_envs // device_count
+  local_batch = config.batch_size // device_count
+  local_capacity = config.replay_capacity // device_count
+  if local_capacity < local_envs:
+    raise ValueError(
+      f"replay capacity per device ({local_capacity}) is below the envs per device ({local_envs})"
+    )
+  return local_devices, local_count, local_envs, local_batch, local_capacity
+
+
+def _epoch_metrics(m: Metrics, prefill_metrics: Metrics, replicated: bool) -> Metrics:
+  """One epoch's host metrics as `training/*` (plus the prefill's): the mean primitive reward
+  per transition and the episode sums as per-episode means (NaN without episodes)."""
+  episodes = m.pop("episodes")
+  transitions = m.get("transitions", 0.0)
+  # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
+  # episode returns only arrive when an episode ends.
+  m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
+  sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
+  metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
+  metrics["training/episodes"] = episodes
+  for k, v in sums.items():
+    if replicated:
+      with np.errstate(invalid="ignore", divide="ignore"):
+        per_episode = np.where(episodes > 0, v / episodes, np.nan)
+    else:
+      per_episode = v / episodes if episodes else float("nan")
+    metrics[f"training/{k[: -len('_sum')]}"] = per_episode
+  if not replicated:
+    metrics["training/primitive_reward"] = float(metrics["training/primitive_reward"])
+  return metrics
 
 
 def train(
@@ -392,24 +456,9 @@ def train(
       f"env.action_size {env.action_size} != num_primitives {env.num_primitives} + "
       f"max_param_dim {env.max_param_dim}"
     )
-  local_devices = jax.local_devices()[:max_devices_per_host]
-  local_count = len(local_devices)
-  device_count = local_count * jax.process_count()
-  for name, value in (
-    ("num_envs", num_envs),
-    ("batch_size", config.batch_size),
-    ("replay_capacity", config.replay_capacity),
-  ):
-    if value % device_count:
-      raise ValueError(f"{name}={value} is not divisible by the device count {device_count}")
-  local_envs = num_envs // device_count
-  local_batch = config.batch_size // device_count
-  local_capacity = config.replay_capacity // device_count
-  if local_capacity < local_envs:
-    raise ValueError(
-      f"replay capacity per device ({local_capacity}) is below the envs per device ({local_envs})"
-    )
-
+  local_devices, local_count, local_envs, local_batch, local_capacity = _local_sizes(
+    config, num_envs, max_devices_per_host
+  )
   rollout_steps = config.rollout_steps(num_envs)
   steps_per_chunk = rollout_steps // config.num_chunks
   updates_per_chunk = config.updates_per_chunk()
@@ -562,23 +611,7 @@ def train(
     m = _host_metrics(_unreplicate(jax.device_get(m)), replicated)
     epoch_time = time.time() - t0
     env_steps += env_steps_per_epoch
-    episodes = m.pop("episodes")
-    transitions = m.get("transitions", 0.0)
-    # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
-    # episode returns only arrive when an episode ends.
-    m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
-    sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
-    metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
-    metrics["training/episodes"] = episodes
-    for k, v in sums.items():
-      if replicated:
-        with np.errstate(invalid="ignore", divide="ignore"):
-          per_episode = np.where(episodes > 0, v / episodes, np.nan)
-      else:
-        per_episode = v / episodes if episodes else float("nan")
-      metrics[f"training/{k[: -len('_sum')]}"] = per_episode
-    if not replicated:
-      metrics["training/primitive_reward"] = float(metrics["training/primitive_reward"])
+    metrics = _epoch_metrics(m, prefill_metrics, replicated)
     metrics.update(
       {
         "training/epoch": epoch + 1,
@@ -681,42 +714,14 @@ def make_eval_fn(
   replica_info: Mapping[str, Any] | None = None,
   num_replicas: int | None = None,
 ) -> Callable[[AgentParams, int], dict[str, Any]]:
-  """An `eval_fn` for `train`: deterministic first-episode rollouts, `eval/*` summaries.
-
-  For replicated training give the same `replica_info` as `train` (or just `num_replicas`,
-  e.g. for seeds only): params then carry a leading G axis, replica g is evaluated with its
-  envs' `info` set to `replica_info[k][g]` (on the same episodes as every other replica), and
-  every summary is a float64 array `[G]`.
-  """
-  evaluator = acting.make_evaluator(
+  """`acting.make_eval_fn` with the networks `train` builds for ``config`` (see there)."""
+  return acting.make_eval_fn(
     env,
     make_networks(env, config),
     num_envs=num_envs,
     num_control_steps=num_control_steps,
+    seed=seed,
     deterministic=deterministic,
+    replica_info=replica_info,
+    num_replicas=num_replicas,
   )
-  if replica_info is None and num_replicas is None:
-
-    def eval_fn(params: AgentParams, epoch: int) -> dict[str, float]:
-      t0 = time.time()
-      key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-      out = acting.summarize_eval(evaluator(params.policy, key))
-      out["eval/epoch_eval_time"] = time.time() - t0
-      return out
-
-    return eval_fn
-
-  info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
-  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
-
-  def replica_eval_fn(params: AgentParams, epoch: int) -> dict[str, Any]:
-    t0 = time.time()
-    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-    results = jax.device_get(batched(params.policy, key, info))
-    count = jax.tree.leaves(params.policy)[0].shape[0]
-    rows = [acting.summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
-    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    out["eval/epoch_eval_time"] = time.time() - t0
-    return out
-
-  return replica_eval_fn
