@@ -134,9 +134,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--timing-lock", default=None, help=argparse.SUPPRESS)
   parser.add_argument("--save-reset", type=pathlib.Path, default=None, help=argparse.SUPPRESS)
   parser.add_argument("--no-sac", action="store_true", help=argparse.SUPPRESS)
-  from experiments import bench_learner
-
-  bench_learner.add_arguments(parser)  # --learner and its flags
 
 
 # ---- device and timing helpers --------------------------------------------------------------

@@ -10,15 +10,19 @@ from __future__ import annotations
 import argparse
 import sys
 
-from experiments import bench
-from experiments.bench import RUN_CHECKS, add_arguments  # noqa: F401  (the verb's flags)
+from experiments import bench, bench_learner
+from experiments.bench import RUN_CHECKS  # noqa: F401  (the verb's flags)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+  """The physics bench's flags and --learner's (bench_learner builds on bench: both from here)."""
+  bench.add_arguments(parser)
+  bench_learner.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
   if getattr(args, "learner", False):  # bench_learner builds on bench: dispatch from above both
     bench.check_args(args)
-    from experiments import bench_learner
-
     return bench_learner.run(args)
   if args.jobs > 1:  # before anything starts JAX: the workers own the device
     bench.check_args(args)

@@ -42,7 +42,7 @@ def test_learner_flags_parse_with_defaults():
   import argparse
 
   p = argparse.ArgumentParser()
-  bench.add_arguments(p)
+  bench_cli.add_arguments(p)
   args = p.parse_args(["--learner"])
   assert args.learner and args.preset == "massive" and args.batch_sizes is None
   assert bench._size_list(bench_learner.DEFAULT_BATCH_SIZES, [], "x")[-1] == 32768

@@ -26,7 +26,7 @@ CFG = config.get_config(
 def profiled(tmp_path_factory):
   out = str(tmp_path_factory.mktemp("profile"))
   eval_fn = train.make_eval_fn(ENV, CFG, num_envs=4, num_control_steps=ENV.horizon + 3)
-  result = profile.profile_training(
+  result = train.profile_training(
     ENV, CFG, num_envs=8, profile_dir=out, num_epochs=6, eval_fn=eval_fn, eval_every=2
   )
   return out, result

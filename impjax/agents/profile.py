@@ -15,7 +15,8 @@ steps + masked replay insertion) and an update chunk (replay sampling + SGD step
 
 `rollout_s + update_s` against `epoch_s` says whether the fused epoch costs what its parts do;
 `host_s` against `epoch_s` says how much of the wall-clock the device sits idle.
-`profile_training(env, config, num_envs=...)` runs a short training to get the breakdown.
+`impjax.agents.train.profile_training(env, config, num_envs=...)` runs a short training to get
+the breakdown.
 """
 
 from __future__ import annotations
@@ -213,33 +214,6 @@ def make_profiler(profile_dir: str | None, trace_epochs: int = 2) -> NullProfile
 def read_profile(profile_dir: str) -> dict[str, Any]:
   with open(os.path.join(profile_dir, "profile.json")) as f:
     return json.load(f)
-
-
-def profile_training(
-  env: Any,
-  config: Any,
-  *,
-  num_envs: int,
-  profile_dir: str,
-  num_epochs: int = 4,
-  seed: int = 0,
-  trace_epochs: int = 2,
-  **train_kwargs: Any,
-) -> dict[str, Any]:
-  """Trains `num_epochs` epochs with `profile_dir` and returns the breakdown (profile.json)."""
-  from impjax.agents import train as train_lib
-
-  train_lib.train(
-    env,
-    config,
-    num_envs=num_envs,
-    seed=seed,
-    num_epochs=num_epochs,
-    profile_dir=profile_dir,
-    profile_trace_epochs=trace_epochs,
-    **train_kwargs,
-  )
-  return read_profile(profile_dir)
 
 
 def format_breakdown(p: dict[str, Any]) -> str:

@@ -725,3 +725,28 @@ def make_eval_fn(
     replica_info=replica_info,
     num_replicas=num_replicas,
   )
+
+
+def profile_training(
+  env: Any,
+  config: Any,
+  *,
+  num_envs: int,
+  profile_dir: str,
+  num_epochs: int = 4,
+  seed: int = 0,
+  trace_epochs: int = 2,
+  **train_kwargs: Any,
+) -> dict[str, Any]:
+  """Trains `num_epochs` epochs with `profile_dir` and returns the breakdown (profile.json)."""
+  train(
+    env,
+    config,
+    num_envs=num_envs,
+    seed=seed,
+    num_epochs=num_epochs,
+    profile_dir=profile_dir,
+    profile_trace_epochs=trace_epochs,
+    **train_kwargs,
+  )
+  return profile_lib.read_profile(profile_dir)
