@@ -16,6 +16,7 @@ from impjax import _xla_flags  # noqa: F401  (before any JAX import)
 VERBS: dict[str, tuple[str, str]] = {
   "train": ("impjax.train_cli", "train a policy (IMP-HRL, MAPLE or an ablation)"),
   "eval": ("impjax.eval_cli", "evaluate a trained run"),
+  "export": ("impjax.export_cli", "export a trained policy for the numpy robot runtime"),
   "bench": ("experiments.bench_cli", "measure physics/control/primitive throughput"),
   "render": ("impjax.render", "render a rollout to MP4 or PNG"),
   "fit-gains": ("impjax.gains_cli", "fit adaptive-controller beta/gamma from demonstrations"),
