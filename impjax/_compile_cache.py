@@ -40,21 +40,19 @@ def cache_dir_setting() -> str | None:
 
 def configure_compilation_cache() -> str | None:
   """Turns the cache on unless the user set one or turned it off; returns the folder in use."""
-  user_dir = os.environ.get("JAX_COMPILATION_CACHE_DIR")
-  if "jax" in sys.modules:
+  jax_started = "jax" in sys.modules
+  if jax_started:
     import jax
 
-    current = jax.config.jax_compilation_cache_dir
-    if current:  # the user's (or an earlier import's) setting wins
-      return current
-  elif user_dir:
+    user_dir = jax.config.jax_compilation_cache_dir  # the user's (or an earlier import's)
+  else:
+    user_dir = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+  if user_dir:
     return user_dir
   path = cache_dir_setting()
   if path is None:
     return None
-  if "jax" in sys.modules:
-    import jax
-
+  if jax_started:
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", MIN_ENTRY_SIZE_BYTES)

@@ -99,7 +99,7 @@ def finished(run_dir: str) -> bool:
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
   """Trains (or resumes) one suite run, then evaluates it; returns the eval.json contents."""
   from impjax import checkpoint, eval_cli, train_run
-  from impjax.run_logging import read_metrics
+  from impjax.run_logging import logged_rows, read_metrics
 
   resume = checkpoint.latest_step(run_dir) is not None
   if not resume:
@@ -108,7 +108,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     cfg = run_config(run)
   else:
     cfg = checkpoint.read_config(run_dir)
-  rows = read_metrics(run_dir) if os.path.exists(os.path.join(run_dir, "metrics.jsonl")) else []
+  rows = logged_rows(run_dir)
   done_training = rows and (
     rows[-1].get("training/stopped_early") or rows[-1].get("training/env_steps", 0) >= run.env_steps
   )

@@ -48,6 +48,8 @@ def build_configs(run_cfg: dict) -> tuple[Any, Any]:
   if "prefill_env_steps" not in run_cfg["sac_overrides"]:
     # A short run should not spend its whole budget prefilling: cap it at a tenth.
     sac = sac.replace(prefill_env_steps=min(sac.prefill_env_steps, run_cfg["env_steps"] // 10))
+  if run_cfg.get("eval_every_steps"):  # --eval-every-steps sets the preset's cadence
+    sac = sac.replace(eval_every_env_steps=run_cfg["eval_every_steps"])
   return env_cfg, sac
 
 
@@ -103,10 +105,9 @@ def train_run(
     run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
     checkpoint.write_config(out, run_cfg)
   num_envs = run_cfg["num_envs"]
-  # Eval cadence: --eval-every (epochs) wins, else --eval-every-steps, else the preset's.
-  eval_every = run_cfg.get("eval_every") or sac.epochs_for(
-    run_cfg.get("eval_every_steps") or sac.eval_every_env_steps, num_envs
-  )
+  # Eval cadence: --eval-every (epochs) wins; None lets `train` take the config's
+  # `eval_every_env_steps` (the preset's, or --eval-every-steps).
+  eval_every = run_cfg.get("eval_every")
   horizon = env.config.horizon
   eval_fn = sac_train.make_eval_fn(
     env,
