@@ -93,3 +93,15 @@ def test_training_metrics_and_eval(trained):
   # Training returns improved on the first epoch's (random-ish policy).
   assert metrics["training/episode_return"] > history[0][1]["training/episode_return"] + 1.0
   assert np.isfinite(float(params.log_alpha["s"])) and np.isfinite(float(params.log_alpha["p"]))
+
+
+def test_prefill_transitions_reported_with_and_without_epochs(trained):
+  # The prefill's stats are fetched after the first epoch is dispatched (start-up overlap);
+  # they must still arrive, and also when the budget is the prefill alone.
+  _, _, metrics, history = trained
+  stored = metrics["prefill/transitions"]
+  assert 0 < stored <= CFG.prefill_steps(128) * 128
+  assert history[0][1]["prefill/transitions"] == stored
+  small = CFG.replace(prefill_env_steps=256)
+  _, _, only_prefill = train.train(ENV, small, num_envs=16, seed=0, num_epochs=0)
+  assert 0 < only_prefill["prefill/transitions"] <= 256

@@ -330,6 +330,12 @@ def _host_metrics(m: Metrics, replicated: bool) -> dict[str, Any]:
   return {k: float(v) for k, v in m.items()}
 
 
+def _prefill_host_metrics(stats: Metrics, replicated: bool) -> dict[str, Any]:
+  """The prefill's device stats -> `prefill/transitions` on the host (blocks on the prefill)."""
+  host = _host_metrics(_unreplicate(jax.device_get(stats)), replicated)
+  return {"prefill/transitions": host["transitions"]}
+
+
 def _local_sizes(
   config: SACConfig, num_envs: int, max_devices_per_host: int | None
 ) -> tuple[list, int, int, int, int]:
@@ -583,6 +589,7 @@ def train(
   env_steps = 0
   start = time.time()
   prefill_metrics: Metrics = {}
+  prefill_stats_device: Metrics | None = None
   start_epoch = 0
   if restore_state_fn is not None:
     restored, env_steps = restore_state_fn(jax.device_get(ts))
@@ -590,10 +597,10 @@ def train(
     start_epoch = int(np.asarray(restored.epoch).reshape(-1)[0])
   elif prefill_steps > 0:
     status("prefill")
-    ts, pstats = prefill_fn(ts)
+    # Not fetched here: dispatch is asynchronous, so the prefill runs on the device while the
+    # first epoch's program is traced and compiled (a start-up overlap of seconds on a CPU).
+    ts, prefill_stats_device = prefill_fn(ts)
     env_steps += prefill_env_steps
-    pstats = _host_metrics(_unreplicate(jax.device_get(pstats)), replicated)
-    prefill_metrics["prefill/transitions"] = pstats["transitions"]
   metrics: Metrics = dict(prefill_metrics)
   # Only the params are copied out (not the optimiser states): fewer device ops per epoch.
   last_good = _unreplicate(ts.learner.agent_params())
@@ -605,6 +612,9 @@ def train(
     t0 = time.time()
     prof.epoch_start(epoch - start_epoch)
     ts, m = epoch_fn(ts)
+    if prefill_stats_device is not None:
+      prefill_metrics.update(_prefill_host_metrics(prefill_stats_device, replicated))
+      prefill_stats_device = None
     prof.device_done((ts, m))
     # One transfer of the replicated metrics, then the first device's row on the host (slicing
     # on the device first would dispatch one op per metric).
@@ -676,6 +686,8 @@ def train(
       ),
     )
 
+  if prefill_stats_device is not None:  # no epochs: the prefill's figures are the metrics
+    metrics.update(_prefill_host_metrics(prefill_stats_device, replicated))
   params = jax.device_get(last_good)
   return make_policy_factory(networks), params, metrics
 
