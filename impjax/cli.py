@@ -17,7 +17,7 @@ VERBS: dict[str, tuple[str, str]] = {
   "train": ("impjax.train_cli", "train a policy (IMP-HRL, MAPLE or an ablation)"),
   "eval": ("impjax.eval_cli", "evaluate a trained run"),
   "export": ("impjax.export_cli", "export a trained policy for the numpy robot runtime"),
-  "bench": ("experiments.bench_cli", "measure physics/control/primitive throughput"),
+  "bench": ("impjax.bench_cli", "measure physics/control/primitive throughput"),
   "render": ("impjax.render", "render a rollout to MP4 or PNG"),
   "fit-gains": ("impjax.gains_cli", "fit adaptive-controller beta/gamma from demonstrations"),
   "sweep": ("impjax.sweep", "train a beta/gamma grid at once"),

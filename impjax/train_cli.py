@@ -126,10 +126,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   )
 
 
-# The old private name, kept while scripts still import it (experiments/bench.py).
-_parse_kv = parse_overrides
-
-
 # What each run setting allows; flags in UNSET are None when not given.
 RUN_CHECKS: dict[str, v.Kind] = {
   "num_envs": v.POSITIVE_INT,

@@ -3,7 +3,7 @@
 import json
 import pathlib
 
-from experiments import bench, bench_cli
+from impjax import bench, bench_cli
 
 
 def _rows():
@@ -56,7 +56,7 @@ def _parser():
 
 
 def test_jobs_plan_splits_sizes_round_robin():
-  from experiments import bench_jobs
+  from impjax import bench_jobs
 
   sizes = [1, 4, 16, 64, 256, 1024, 4096, 16384]
   specs = bench_jobs.plan(["lift", "door"], sizes, [1, 16384], jobs=4)
@@ -76,7 +76,7 @@ def test_jobs_plan_splits_sizes_round_robin():
 
 
 def test_worker_argv_parses_back_to_the_workers_share(tmp_path):
-  from experiments import bench_jobs
+  from impjax import bench_jobs
 
   args = _parser().parse_args(
     ["--all", "--jobs", "4", "--steps", "7", "--overhead-envs", "16384", "--no-primitive",
@@ -85,7 +85,7 @@ def test_worker_argv_parses_back_to_the_workers_share(tmp_path):
   spec = bench_jobs.WorkerSpec("door", (4, 1024), (), sac=False)
   part = tmp_path / f"{spec.name}.json"
   argv = bench_jobs.worker_argv(args, spec, part, str(tmp_path / "lock"))
-  assert argv[1:3] == ["-m", "experiments.bench"]
+  assert argv[1:3] == ["-m", "impjax.bench"]
   w = _parser().parse_args(argv[3:])
   assert (w.task, w.all, w.jobs, w.steps, w.seed) == ("door", False, 1, 7, 3)
   assert bench._size_list(w.num_envs, [], "--num-envs") == [4, 1024]
@@ -97,7 +97,7 @@ def test_worker_argv_parses_back_to_the_workers_share(tmp_path):
 
 
 def test_merge_rows_drops_worker_guards_and_orders(tmp_path):
-  from experiments import bench_jobs
+  from impjax import bench_jobs
 
   guard = bench._row("hinge-chain-8", "mjx-kinematics", 1)
   a = [guard, bench._row("door", "mjx", 64), bench._row("door", "train", 64)]
@@ -186,7 +186,7 @@ def test_no_worker_starts_while_another_times(tmp_path, monkeypatch):
   import threading
   import time
 
-  from experiments import bench_jobs
+  from impjax import bench_jobs
 
   lock = str(tmp_path / "lock")
   monkeypatch.setattr(bench, "TIMING_LOCK", lock)

@@ -3,7 +3,7 @@ asserted)."""
 
 import json
 
-from experiments import bench, bench_cli, bench_learner
+from impjax import bench, bench_cli, bench_learner
 
 
 def test_learner_rows_json_and_table(tmp_path, capsys):

@@ -181,7 +181,7 @@ CASES = (
   + _flag_cases("reproduce", _verb_checks("impjax.reproduce"))
   + _kv_cases("reproduce", "--env", {k: ENV_CHECKS[k] for k in ("horizon", "k_max", "gamma")})
   + _kv_cases("reproduce", "--sac", {k: sac_config.CHECKS[k] for k in ("tau", "num_chunks")})
-  + _flag_cases("bench", _verb_checks("experiments.bench"))
+  + _flag_cases("bench", _verb_checks("impjax.bench"))
   + _kv_cases("bench", "--env", {k: ENV_CHECKS[k] for k in ("sim_dt", "inverse", "beta")})
   + _flag_cases("render", _verb_checks("impjax.render"))
   + _flag_cases("eval", {"episodes": v.POSITIVE_INT, "seed": v.SEED}, prefix=("some_run",))

@@ -1,8 +1,8 @@
-"""``impjax bench``: the verb's entry point. One process runs :mod:`experiments.bench`;
-``--jobs N`` (N > 1) runs it in worker processes (:mod:`experiments.bench_jobs`, which drives
-``experiments.bench``). Dispatching here, above both, keeps the import arrows one way.
+"""``impjax bench``: the verb's entry point. One process runs :mod:`impjax.bench`;
+``--jobs N`` (N > 1) runs it in worker processes (:mod:`impjax.bench_jobs`, which drives
+``impjax.bench``). Dispatching here, above both, keeps the import arrows one way.
 
-    python -m experiments.bench_cli --all --jobs 4
+    python -m impjax.bench_cli --all --jobs 4
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from experiments import bench, bench_learner
-from experiments.bench import RUN_CHECKS  # noqa: F401  (the verb's flags)
+from impjax import bench, bench_learner
+from impjax.bench import RUN_CHECKS  # noqa: F401  (the verb's flags)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
   if args.jobs > 1:  # before anything starts JAX: the workers own the device
     bench.check_args(args)
     bench.TIMING_LOCK = args.timing_lock
-    from experiments import bench_jobs
+    from impjax import bench_jobs
 
     return bench_jobs.run(args)
   return bench.run(args)

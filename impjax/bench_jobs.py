@@ -56,8 +56,8 @@ def plan(tasks: list[str], sizes: list[int], train_sizes: list[int], jobs: int) 
 
 
 def worker_argv(args: argparse.Namespace, spec: WorkerSpec, part: pathlib.Path, lock: str):
-  """The ``experiments.bench`` command line of one worker (one task, its batch sizes)."""
-  argv = [sys.executable, "-m", "experiments.bench", "--task", spec.task]
+  """The ``impjax.bench`` command line of one worker (one task, its batch sizes)."""
+  argv = [sys.executable, "-m", "impjax.bench", "--task", spec.task]
   argv += ["--num-envs", ",".join(map(str, spec.sizes))]
   argv += ["--train-envs", ",".join(map(str, spec.train_sizes)) or "none"]
   if args.overhead_envs is not None:
@@ -96,7 +96,7 @@ def _resume_if_unlocked(lock: str, procs: list[subprocess.Popen]) -> None:
   leave the others stopped (with the lock free, nobody is stopped on purpose)."""
   import fcntl
 
-  from experiments import bench
+  from impjax import bench
 
   with open(lock, "a") as f:
     try:
@@ -120,7 +120,7 @@ def run_workers(
   """
   from tqdm import tqdm
 
-  from experiments import bench
+  from impjax import bench
 
   env = dict(os.environ)
   pids_file = pathlib.Path(lock + ".pids") if pause else None
@@ -183,7 +183,7 @@ def c_baseline_rows(
   import numpy as np
 
   import envs_mjx
-  from experiments import bench
+  from impjax import bench
 
   rows = []
   for task in tasks:
@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
   # Workers allocate device memory as they go; the default (75 % of it up front, per
   # process) would leave nothing for the second worker.
   os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-  from experiments import bench
+  from impjax import bench
 
   overrides, tasks, sizes, device = bench.start(args)
   train_sizes = bench.train_batch_sizes(args, sizes)

@@ -29,7 +29,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from experiments import bench
+from impjax import bench
 
 DEFAULT_BATCH_SIZES = "512,1024,2048,4096,8192,16384,32768"
 DEFAULT_WIDTHS = "256,512,1024"
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument(
     "--learner",
     action="store_true",
-    help="learner mode (experiments.bench_learner): SGD steps/s and samples/s over "
+    help="learner mode (impjax.bench_learner): SGD steps/s and samples/s over "
     "--batch-sizes x --widths on random transitions of --task's sizes, and end-to-end "
     "training env steps/s at each --num-envs (default: none) with --preset; '--task toy' "
     "for the physics-free toy env",
@@ -71,7 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def make_env(task: str, overrides: dict[str, Any]) -> Any:
   """The task's env (physics built, not compiled), or the toy env for ``toy``."""
   if task == "toy":
-    from impjax.agents.toy_env import ToyPrimitiveEnv
+    from envs_mjx.toy import ToyPrimitiveEnv
 
     return ToyPrimitiveEnv(**overrides)
   import envs_mjx
@@ -245,11 +245,11 @@ def plot(rows: Sequence[dict[str, Any]], path: Any, device: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
   from impjax.agents import config as sac_config
-  from impjax.train_cli import _parse_kv
+  from impjax.cli_args import parse_overrides
 
   try:
-    overrides = _parse_kv(args.env, "env")
-    sac_overrides = _parse_kv(args.sac, "SAC")
+    overrides = parse_overrides(args.env, "env")
+    sac_overrides = parse_overrides(args.sac, "SAC")
     base = sac_config.get_config(args.preset, **sac_overrides)
     env = make_env(args.task, overrides)
   except (ValueError, TypeError) as e:

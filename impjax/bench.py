@@ -26,7 +26,7 @@ XLA:CPU flag of :mod:`impjax._xla_flags` in effect, ~1 s without (see docs/bench
 ``impjax bench --task lift --num-envs 1,64,1024 [--json out.json] [--steps N] [--all]``
 
 ``impjax bench --learner``: the SGD step over batch sizes and widths, and end-to-end training
-over ``--num-envs`` (:mod:`experiments.bench_learner`).
+over ``--num-envs`` (:mod:`impjax.bench_learner`).
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     type=int,
     default=1,
     help="worker processes (GPU: compile in parallel, time one at a time; see "
-    "experiments.bench_jobs). Default 1: everything in this process",
+    "impjax.bench_jobs). Default 1: everything in this process",
   )
   parser.add_argument(
     "--no-pause",
@@ -971,14 +971,14 @@ def train_batch_sizes(args: argparse.Namespace, sizes: list[int]) -> list[int]:
 def start(args: argparse.Namespace) -> tuple[dict, list[str], list[int], str]:
   """Checks the arguments and prints the header; (env overrides, tasks, batch sizes, device)."""
   import envs_mjx
-  from impjax.train_cli import _parse_kv
+  from impjax.cli_args import parse_overrides
 
   if not args.all and args.task not in envs_mjx.names():
     raise SystemExit(f"impjax bench: error: unknown task {args.task!r}; valid tasks: "
                      f"{', '.join(envs_mjx.names())}")  # fmt: skip
   tasks = envs_mjx.names() if args.all else [args.task]
   try:  # a bad --env would otherwise end in a traceback after the header, or in a worker
-    overrides = _parse_kv(args.env, "env")
+    overrides = parse_overrides(args.env, "env")
     for task in tasks:
       envs_mjx.default_config(task, **overrides)
   except (ValueError, TypeError) as e:
@@ -1023,8 +1023,8 @@ def run(args: argparse.Namespace) -> int:
   global TIMING_LOCK
   check_args(args)
   TIMING_LOCK = args.timing_lock
-  if args.jobs > 1:  # the --jobs driver sits above this module (experiments.bench_cli)
-    raise SystemExit("impjax bench: --jobs runs through `impjax bench` (experiments.bench_cli)")
+  if args.jobs > 1:  # the --jobs driver sits above this module (impjax.bench_cli)
+    raise SystemExit("impjax bench: --jobs runs through `impjax bench` (impjax.bench_cli)")
 
   import jax
   import numpy as np
