@@ -15,10 +15,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 MAX_FUNCTION_LINES = 100
 # Functions still over the limit, with their length: each is to be split, never extended. The
 # test fails when one grows, when one drops under the limit (strike it off), or for a new one.
-LONG_FUNCTIONS: dict[str, int] = {
-  # Still long: the profiling hooks (issue 17) landed in it after the split; to be broken up.
-  "impjax/agents/train.py:train": 300,
-}
+LONG_FUNCTIONS: dict[str, int] = {}
 
 
 def test_import_contracts_hold():

@@ -16,10 +16,40 @@ agents at once on the same devices (a `vmap` over a leading replica axis inside 
 each replica has its own learner, optimisers, replay, envs and rng, and its envs' `info[k]`
 set to `replica_info[k][g]` (kept through auto-resets). Used for beta/gamma sweeps and for
 several seeds at once; without these arguments nothing changes.
+
+train's options (beyond the budget, callbacks and checkpoints of its own docstring):
+- A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
+  `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
+- `state_checkpoint_fn(epoch, env_steps, state)` receives the whole per-device training state
+  (learner, optimisers, replay, envs, rng; host arrays) alongside `checkpoint_fn`; give
+  `restore_state_fn(like) -> (state, env_steps)` to continue such a run exactly where it
+  stopped (no prefill; the epoch counter, replay and entropy schedule carry on).
+- Replicas: `replica_info={key: [G, ...]}` sets `info[key]` of replica g's envs to
+  `replica_info[key][g]` after every reset (the key must exist in the env's reset info, with
+  that per-env shape); `replica_seeds` (G ints) gives replica g the run of
+  `train(seed=replica_seeds[g])` (default: every replica uses `seed`). Replica g then matches a
+  single run with those seed and info values, to float tolerance. With replicas, the returned
+  params and the params given to `eval_fn`/`checkpoint_fn` have a leading G axis, and every
+  per-run metric is a float64 array `[G]` (`training/epoch`, `env_steps` (per replica),
+  `epoch_time`, `walltime` stay floats; `training/sps` counts all replicas' env steps).
+  `eval_fn` must accept and return such values (see `make_eval_fn`'s `replica_info`);
+  `restore_params` warm-starts every replica from the same params. `stop_on_nonfinite` stops
+  when any replica's loss is non-finite.
+- Early stops (the last epoch run is then treated as the final one: eval, checkpoints):
+  `time_limit_s` ends training after the first epoch that finishes past that many seconds of
+  wall-clock (prefill and compilation included); `stop_fn(metrics)` is asked after every eval
+  and ends training when it returns True (e.g. once eval success reaches a target).
+- `status_fn(phase)` is told when each start-up phase begins ("init", "prefill", "epoch 1",
+  "eval", "training"), so a caller can say what the first, compiling minutes are spent on.
+- `profile_dir`: write a `jax.profiler` trace of `profile_trace_epochs` epochs after the first
+  to `profile_dir/trace` and a per-epoch breakdown (device, host, eval, checkpoint seconds,
+  recompiles, and the rollout and update chunks timed alone) to `profile_dir/profile.json`
+  (`impjax.agents.profile`). It blocks on every epoch, so the loop runs without overlap.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -384,6 +414,293 @@ def _epoch_metrics(m: Metrics, prefill_metrics: Metrics, replicated: bool) -> Me
   return metrics
 
 
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+  """A run's sizes, per device and per epoch."""
+
+  local_devices: list
+  local_count: int
+  local_envs: int
+  local_batch: int
+  local_capacity: int
+  steps_per_chunk: int
+  updates_per_chunk: int
+  prefill_steps: int
+  env_steps_per_epoch: int
+  prefill_env_steps: int
+  num_epochs: int
+  eval_every: int
+  checkpoint_every: int
+
+
+def _plan(
+  env: PrimitiveEnv,
+  config: SACConfig,
+  num_envs: int,
+  num_epochs: int | None,
+  num_env_steps: int | None,
+  eval_every: int | None,
+  checkpoint_every: int | None,
+  max_devices_per_host: int | None,
+) -> _Plan:
+  """`train`'s sizes from its arguments (checked)."""
+  if (num_epochs is None) == (num_env_steps is None):
+    raise ValueError("give exactly one of num_epochs and num_env_steps")
+  if env.action_size != env.num_primitives + env.max_param_dim:
+    raise ValueError(
+      f"env.action_size {env.action_size} != num_primitives {env.num_primitives} + "
+      f"max_param_dim {env.max_param_dim}"
+    )
+  local_devices, local_count, local_envs, local_batch, local_capacity = _local_sizes(
+    config, num_envs, max_devices_per_host
+  )
+  rollout_steps = config.rollout_steps(num_envs)
+  prefill_steps = config.prefill_steps(num_envs)
+  env_steps_per_epoch = rollout_steps * num_envs
+  prefill_env_steps = prefill_steps * num_envs
+  if num_epochs is None:
+    num_epochs = max(0, math.ceil((num_env_steps - prefill_env_steps) / env_steps_per_epoch))
+  if eval_every is None:
+    eval_every = config.epochs_for(config.eval_every_env_steps, num_envs)
+  return _Plan(
+    local_devices=local_devices,
+    local_count=local_count,
+    local_envs=local_envs,
+    local_batch=local_batch,
+    local_capacity=local_capacity,
+    steps_per_chunk=rollout_steps // config.num_chunks,
+    updates_per_chunk=config.updates_per_chunk(),
+    prefill_steps=prefill_steps,
+    env_steps_per_epoch=env_steps_per_epoch,
+    prefill_env_steps=prefill_env_steps,
+    num_epochs=num_epochs,
+    eval_every=eval_every,
+    checkpoint_every=eval_every if checkpoint_every is None else checkpoint_every,
+  )
+
+
+@dataclasses.dataclass(frozen=True)
+class _Programs:
+  """A run's per-device programs: pure functions of a `TrainingState` (before pmap)."""
+
+  init_local: Callable[[jax.Array, dict[str, jax.Array]], TrainingState]
+  prefill: Callable[[TrainingState], tuple[TrainingState, Metrics]]
+  rollout_chunk: Callable[[TrainingState], tuple[TrainingState, Metrics]]
+  update_chunk: Callable[[TrainingState], tuple[TrainingState, Metrics]]
+  sample_chunk: Callable[[TrainingState], jax.Array]
+  training_epoch: Callable[[TrainingState], tuple[TrainingState, Metrics]]
+  row_size: int
+
+
+def _make_programs(
+  env: PrimitiveEnv,
+  config: SACConfig,
+  plan: _Plan,
+  networks: networks_lib.HybridSACNetworks,
+  keep_info: tuple[str, ...],
+  restore_params: AgentParams | None,
+) -> _Programs:
+  """The init, prefill and epoch programs (and the epoch's chunks, for the profiler)."""
+  policy = networks_lib.make_inference_fn(networks)
+  sgd_step = make_sgd_step(networks, config, AXIS)
+  example = Transition(
+    obs=jnp.zeros((env.observation_size,)),
+    action=jnp.zeros((env.action_size,)),
+    reward=jnp.zeros(()),
+    next_obs=jnp.zeros((env.observation_size,)),
+    discount=jnp.zeros(()),
+  )
+  flatten, unflatten, row_size = replay.make_flattener(example)
+
+  def device_key(key: jax.Array) -> jax.Array:
+    # Replicated key -> a key unique to this device (of all processes).
+    return jax.random.fold_in(key, jax.lax.axis_index(AXIS))
+
+  def init_local(key: jax.Array, info: dict[str, jax.Array]) -> TrainingState:
+    key_learner, key_env, key_next = jax.random.split(key, 3)
+    env_keys = jax.random.split(device_key(key_env), plan.local_envs)
+    rollout = acting.init_rollout(env, env_keys)
+    rollout = rollout.replace(env_state=acting.set_info(rollout.env_state, info))
+    return TrainingState(
+      learner=init_learner(networks, config, key_learner, restore_params),
+      replay=replay.init(plan.local_capacity, row_size),
+      rollout=rollout,
+      key=key_next,
+      epoch=jnp.zeros((), jnp.int32),
+    )
+
+  def rollout_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
+    key, key_step = jax.random.split(ts.key)
+    rollout, transitions, mask, stats = acting.control_step(
+      env,
+      policy,
+      ts.learner.policy_params,
+      ts.rollout,
+      device_key(key_step),
+      terminals_all_false=config.terminals_all_false,
+      keep_info=keep_info,
+    )
+    buffer = replay.insert(ts.replay, flatten(transitions), mask)
+    return ts.replace(rollout=rollout, replay=buffer, key=key), stats
+
+  def update_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
+    key, key_sample, key_sgd = jax.random.split(ts.key, 3)
+    rows = replay.sample(ts.replay, device_key(key_sample), plan.local_batch)
+    # Env steps at the start of this epoch: the entropy schedule is defined in env steps.
+    env_steps_now = plan.prefill_env_steps + ts.epoch * plan.env_steps_per_epoch
+    learner, metrics = sgd_step(ts.learner, unflatten(rows), key_sgd, env_steps_now)
+    return ts.replace(learner=learner, key=key), metrics
+
+  def sum_stats(stats: Metrics) -> Metrics:
+    return jax.lax.psum(jax.tree.map(jnp.sum, stats), AXIS)
+
+  def prefill(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    ts, stats = jax.lax.scan(rollout_body, ts, None, length=plan.prefill_steps)
+    return ts, sum_stats(stats)
+
+  def rollout_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return jax.lax.scan(rollout_body, ts, None, length=plan.steps_per_chunk)
+
+  def update_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return jax.lax.scan(update_body, ts, None, length=plan.updates_per_chunk)
+
+  def sample_chunk(ts: TrainingState) -> jax.Array:
+    # The update chunk's replay sampling alone (the sum keeps the gathers alive).
+    def body(key, _):
+      key, key_sample, _ = jax.random.split(key, 3)
+      rows = unflatten(replay.sample(ts.replay, device_key(key_sample), plan.local_batch))
+      return key, sum(jnp.sum(x) for x in jax.tree.leaves(rows))
+
+    return jax.lax.scan(body, ts.key, None, length=plan.updates_per_chunk)[1]
+
+  def training_epoch(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    def chunk(ts, _):
+      ts, stats = rollout_chunk(ts)
+      ts, metrics = update_chunk(ts)
+      return ts, (stats, metrics)
+
+    ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
+    nonfinite = jnp.max(metrics.pop("nonfinite"))
+    metrics = jax.tree.map(jnp.mean, metrics)
+    metrics["nonfinite"] = nonfinite
+    metrics["replay_size"] = jax.lax.psum(ts.replay.size, AXIS).astype(jnp.float32)
+    return ts.replace(epoch=ts.epoch + 1), {**sum_stats(stats), **metrics}
+
+  return _Programs(
+    init_local, prefill, rollout_chunk, update_chunk, sample_chunk, training_epoch, row_size
+  )
+
+
+@dataclasses.dataclass(frozen=True)
+class _Hooks:
+  """`train`'s callbacks and stop rules (see `train`)."""
+
+  progress_fn: Callable[[int, Metrics], None] | None
+  eval_fn: Callable[[AgentParams, int], Mapping[str, float]] | None
+  checkpoint_fn: Callable[[int, int, AgentParams], None] | None
+  state_checkpoint_fn: Callable[[int, int, Any], None] | None
+  stop_fn: Callable[[Metrics], bool] | None
+  status: Callable[[str], None]
+  time_limit_s: float | None
+  stop_on_nonfinite: bool
+
+
+def _epoch_loop(
+  epoch_fn: Callable,
+  ts: TrainingState,
+  plan: _Plan,
+  hooks: _Hooks,
+  prof: Any,
+  *,
+  start_epoch: int,
+  env_steps: int,
+  prefill_stats: Metrics | None,
+  replicas: int | None,
+  start: float,
+) -> tuple[TrainingState, AgentParams, Metrics]:
+  """Runs the epochs; returns the last state, the last good params and the last metrics."""
+  replicated = replicas is not None
+  prefill_metrics: Metrics = {}
+  metrics: Metrics = {}
+  # Only the params are copied out (not the optimiser states): fewer device ops per epoch.
+  last_good = _unreplicate(ts.learner.agent_params())
+  for epoch in range(start_epoch, plan.num_epochs):
+    if epoch == start_epoch:
+      hooks.status(f"epoch {epoch + 1}")
+    t0 = time.time()
+    prof.epoch_start(epoch - start_epoch)
+    ts, m = epoch_fn(ts)
+    if prefill_stats is not None:
+      prefill_metrics, prefill_stats = _prefill_host_metrics(prefill_stats, replicated), None
+    prof.device_done((ts, m))
+    # One transfer of the replicated metrics, then the first device's row on the host (slicing
+    # on the device first would dispatch one op per metric).
+    m = _host_metrics(_unreplicate(jax.device_get(m)), replicated)
+    epoch_time = time.time() - t0
+    env_steps += plan.env_steps_per_epoch
+    metrics = _epoch_metrics(m, prefill_metrics, replicated)
+    metrics.update(
+      {
+        "training/epoch": epoch + 1,
+        "training/env_steps": env_steps,
+        "training/sps": (replicas or 1) * plan.env_steps_per_epoch / epoch_time,
+        "training/epoch_time": epoch_time,
+        "training/walltime": time.time() - start,
+      }
+    )
+    if np.any(metrics["training/nonfinite"] > 0) and hooks.stop_on_nonfinite:
+      if hooks.progress_fn is not None:
+        hooks.progress_fn(env_steps, metrics)
+      raise NonFiniteLossError(
+        f"non-finite loss in epoch {epoch + 1} (env step {env_steps}); "
+        "`params` holds the last good parameters",
+        epoch=epoch + 1,
+        env_steps=env_steps,
+        params=last_good,
+        metrics=metrics,
+      )
+    last_good = _unreplicate(ts.learner.agent_params())
+    timed_out = hooks.time_limit_s is not None and time.time() - start >= hooks.time_limit_s
+    last = epoch == plan.num_epochs - 1 or timed_out
+    if hooks.eval_fn is not None and ((epoch + 1) % plan.eval_every == 0 or last):
+      hooks.status("eval")
+      with prof.span("eval"):
+        metrics.update(hooks.eval_fn(last_good, epoch + 1))
+      if hooks.stop_fn is not None and hooks.stop_fn(metrics):
+        last = True
+    metrics["training/stopped_early"] = float(last and epoch != plan.num_epochs - 1)
+    if hooks.progress_fn is not None:
+      hooks.progress_fn(env_steps, metrics)
+    hooks.status("training")
+    _checkpoint(hooks, prof, epoch + 1, env_steps, last_good, ts, last, plan)
+    prof.epoch_end()
+    if last:
+      break
+  if prefill_stats is not None:  # no epochs: the prefill's figures are the metrics
+    metrics = _prefill_host_metrics(prefill_stats, replicated)
+  return ts, last_good, metrics
+
+
+def _checkpoint(
+  hooks: _Hooks,
+  prof: Any,
+  epoch: int,
+  env_steps: int,
+  params: AgentParams,
+  ts: TrainingState,
+  last: bool,
+  plan: _Plan,
+) -> None:
+  """Checkpoints every `checkpoint_every` epochs and after the last one (the profiler's
+  checkpoint span covers every epoch, saving or not)."""
+  due = epoch % plan.checkpoint_every == 0 or last
+  with prof.span("checkpoint"):
+    if due and hooks.checkpoint_fn is not None:
+      hooks.checkpoint_fn(epoch, env_steps, params)
+    if due and hooks.state_checkpoint_fn is not None:
+      hooks.state_checkpoint_fn(epoch, env_steps, jax.device_get(ts))
+
+
 def train(
   env: PrimitiveEnv,
   config: SACConfig | None = None,
@@ -416,280 +733,81 @@ def train(
   included). `progress_fn(env_steps, metrics)` runs after every epoch; `eval_fn(params, epoch)`
   every `eval_every` epochs and after the last (its dict is merged into the metrics);
   `checkpoint_fn(epoch, env_steps, params)` every `checkpoint_every` epochs and at the end.
-  Both default to `config.eval_every_env_steps` in whole epochs.
-  A non-finite loss sets `training/nonfinite` and, with `stop_on_nonfinite`, raises
-  `NonFiniteLossError` carrying the last good params (saving them is the caller's job).
-
-  `state_checkpoint_fn(epoch, env_steps, state)` receives the whole per-device training state
-  (learner, optimisers, replay, envs, rng; host arrays) alongside `checkpoint_fn`; give
-  `restore_state_fn(like) -> (state, env_steps)` to continue such a run exactly where it stopped
-  (no prefill; the epoch counter, replay and entropy schedule carry on).
-
-  `config` defaults to the `fast` preset. `make_policy(params, deterministic=False)` gives
-  `policy(obs, key) -> (action, extras)`.
-
-  Replicas (G independent runs at once on the same devices): `replica_info={key: [G, ...]}`
-  sets `info[key]` of replica g's envs to `replica_info[key][g]` after every reset (the key
-  must exist in the env's reset info, with that per-env shape); `replica_seeds` (G ints) gives
-  replica g the run of `train(seed=replica_seeds[g])` (default: every replica uses `seed`).
-  Replica g then matches a single run with those seed and info values, to float tolerance.
-  With replicas, the returned params and the params given to `eval_fn`/`checkpoint_fn` have a
-  leading G axis, and every per-run metric is a float64 array `[G]` (`training/epoch`,
-  `env_steps` (per replica), `epoch_time`, `walltime` stay floats; `training/sps` counts all
-  replicas' env steps). `eval_fn` must accept and return such values (see `make_eval_fn`'s
-  `replica_info`); `restore_params` warm-starts every replica from the same params.
-  `stop_on_nonfinite` stops when any replica's loss is non-finite.
-
-  Early stops (the last epoch run is then treated as the final one: eval, checkpoints):
-  `time_limit_s` ends training after the first epoch that finishes past that many seconds of
-  wall-clock (prefill and compilation included); `stop_fn(metrics)` is asked after every eval
-  and ends training when it returns True (e.g. once eval success reaches a target).
-
-  `status_fn(phase)` is told when each start-up phase begins ("init", "prefill", "epoch 1",
-  "eval", "training"), so a caller can say what the first, compiling minutes are spent on.
-
-  `profile_dir`: write a `jax.profiler` trace of `profile_trace_epochs` epochs after the first
-  to `profile_dir/trace` and a per-epoch breakdown (device, host, eval, checkpoint seconds,
-  recompiles, and the rollout and update chunks timed alone) to `profile_dir/profile.json`
-  (`impjax.agents.profile`). It blocks on every epoch, so the loop runs without overlap.
+  Both default to `config.eval_every_env_steps` in whole epochs. `config` defaults to the
+  `fast` preset; `make_policy(params, deterministic=False)` gives `policy(obs, key)`.
+  The other arguments (non-finite losses, whole-state checkpoints and resume, replicas, early
+  stops, start-up phases, profiling) are described in the module docstring, "train's options".
   """
-  status = status_fn or (lambda phase: None)
   config = config or get_config()
-  if (num_epochs is None) == (num_env_steps is None):
-    raise ValueError("give exactly one of num_epochs and num_env_steps")
-  if env.action_size != env.num_primitives + env.max_param_dim:
-    raise ValueError(
-      f"env.action_size {env.action_size} != num_primitives {env.num_primitives} + "
-      f"max_param_dim {env.max_param_dim}"
-    )
-  local_devices, local_count, local_envs, local_batch, local_capacity = _local_sizes(
-    config, num_envs, max_devices_per_host
-  )
-  rollout_steps = config.rollout_steps(num_envs)
-  steps_per_chunk = rollout_steps // config.num_chunks
-  updates_per_chunk = config.updates_per_chunk()
-  prefill_steps = config.prefill_steps(num_envs)
-  env_steps_per_epoch = rollout_steps * num_envs
-  prefill_env_steps = prefill_steps * num_envs
-  if num_epochs is None:
-    num_epochs = max(0, math.ceil((num_env_steps - prefill_env_steps) / env_steps_per_epoch))
-  if eval_every is None:
-    eval_every = config.epochs_for(config.eval_every_env_steps, num_envs)
-  if checkpoint_every is None:
-    checkpoint_every = eval_every
-
+  plan = _plan(
+    env, config, num_envs, num_epochs, num_env_steps, eval_every, checkpoint_every,
+    max_devices_per_host,
+  )  # fmt: skip
+  hooks = _Hooks(
+    progress_fn, eval_fn, checkpoint_fn, state_checkpoint_fn, stop_fn,
+    status_fn or (lambda phase: None), time_limit_s, stop_on_nonfinite,
+  )  # fmt: skip
   replicas, seeds, rep_info = _replica_setup(env, seed, replica_info, replica_seeds)
   replicated = replicas is not None
-  keep_info = tuple(rep_info)
-
   networks = make_networks(env, config)
-  policy = networks_lib.make_inference_fn(networks)
-  sgd_step = make_sgd_step(networks, config, AXIS)
-  example = Transition(
-    obs=jnp.zeros((env.observation_size,)),
-    action=jnp.zeros((env.action_size,)),
-    reward=jnp.zeros(()),
-    next_obs=jnp.zeros((env.observation_size,)),
-    discount=jnp.zeros(()),
-  )
-  flatten, unflatten, row_size = replay.make_flattener(example)
-
-  def device_key(key: jax.Array) -> jax.Array:
-    # Replicated key -> a key unique to this device (of all processes).
-    return jax.random.fold_in(key, jax.lax.axis_index(AXIS))
-
-  def init_local(key: jax.Array, info: dict[str, jax.Array]) -> TrainingState:
-    key_learner, key_env, key_next = jax.random.split(key, 3)
-    env_keys = jax.random.split(device_key(key_env), local_envs)
-    rollout = acting.init_rollout(env, env_keys)
-    rollout = rollout.replace(env_state=acting.set_info(rollout.env_state, info))
-    return TrainingState(
-      learner=init_learner(networks, config, key_learner, restore_params),
-      replay=replay.init(local_capacity, row_size),
-      rollout=rollout,
-      key=key_next,
-      epoch=jnp.zeros((), jnp.int32),
-    )
-
-  def rollout_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
-    key, key_step = jax.random.split(ts.key)
-    rollout, transitions, mask, stats = acting.control_step(
-      env,
-      policy,
-      ts.learner.policy_params,
-      ts.rollout,
-      device_key(key_step),
-      terminals_all_false=config.terminals_all_false,
-      keep_info=keep_info,
-    )
-    buffer = replay.insert(ts.replay, flatten(transitions), mask)
-    return ts.replace(rollout=rollout, replay=buffer, key=key), stats
-
-  def update_body(ts: TrainingState, _) -> tuple[TrainingState, Metrics]:
-    key, key_sample, key_sgd = jax.random.split(ts.key, 3)
-    rows = replay.sample(ts.replay, device_key(key_sample), local_batch)
-    # Env steps at the start of this epoch: the entropy schedule is defined in env steps.
-    env_steps_now = prefill_env_steps + ts.epoch * env_steps_per_epoch
-    learner, metrics = sgd_step(ts.learner, unflatten(rows), key_sgd, env_steps_now)
-    return ts.replace(learner=learner, key=key), metrics
-
-  def sum_stats(stats: Metrics) -> Metrics:
-    return jax.lax.psum(jax.tree.map(jnp.sum, stats), AXIS)
-
-  def prefill(ts: TrainingState) -> tuple[TrainingState, Metrics]:
-    ts, stats = jax.lax.scan(rollout_body, ts, None, length=prefill_steps)
-    return ts, sum_stats(stats)
-
-  def rollout_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
-    return jax.lax.scan(rollout_body, ts, None, length=steps_per_chunk)
-
-  def update_chunk(ts: TrainingState) -> tuple[TrainingState, Metrics]:
-    return jax.lax.scan(update_body, ts, None, length=updates_per_chunk)
-
-  def sample_chunk(ts: TrainingState) -> jax.Array:
-    # The update chunk's replay sampling alone (the sum keeps the gathers alive).
-    def body(key, _):
-      key, key_sample, _ = jax.random.split(key, 3)
-      rows = unflatten(replay.sample(ts.replay, device_key(key_sample), local_batch))
-      return key, sum(jnp.sum(x) for x in jax.tree.leaves(rows))
-
-    return jax.lax.scan(body, ts.key, None, length=updates_per_chunk)[1]
-
-  def training_epoch(ts: TrainingState) -> tuple[TrainingState, Metrics]:
-    def chunk(ts, _):
-      ts, stats = rollout_chunk(ts)
-      ts, metrics = update_chunk(ts)
-      return ts, (stats, metrics)
-
-    ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
-    nonfinite = jnp.max(metrics.pop("nonfinite"))
-    metrics = jax.tree.map(jnp.mean, metrics)
-    metrics["nonfinite"] = nonfinite
-    metrics["replay_size"] = jax.lax.psum(ts.replay.size, AXIS).astype(jnp.float32)
-    return ts.replace(epoch=ts.epoch + 1), {**sum_stats(stats), **metrics}
-
-  pmap = functools.partial(jax.pmap, axis_name=AXIS, devices=local_devices)
+  programs = _make_programs(env, config, plan, networks, tuple(rep_info), restore_params)
+  pmap = functools.partial(jax.pmap, axis_name=AXIS, devices=plan.local_devices)
   # Replicas: a vmap over the leading replica axis inside the pmap (collectives over 'i' stay
   # per replica). Each device holds [G, ...] of everything. Under vmap the rollout's
   # "reset only if any env is done" cond becomes a select, so resets are computed every
   # control step (about one forward pass against a control step's substeps).
   rep = jax.vmap if replicated else (lambda f: f)
-  init_fn = pmap(rep(init_local))
-  prefill_fn = pmap(rep(prefill), donate_argnums=(0,))
-  epoch_fn = pmap(rep(training_epoch), donate_argnums=(0,))
-
   if replicated:
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-    info0 = {k: jnp.stack([jnp.asarray(v)] * local_count) for k, v in rep_info.items()}
+    info0 = {k: jnp.stack([jnp.asarray(v)] * plan.local_count) for k, v in rep_info.items()}
   else:
     keys, info0 = jax.random.PRNGKey(seed), {}
-  status("init")
-  ts = init_fn(jnp.stack([keys] * local_count), info0)
+  hooks.status("init")
+  ts = pmap(rep(programs.init_local))(jnp.stack([keys] * plan.local_count), info0)
 
-  env_steps = 0
-  start = time.time()
-  prefill_metrics: Metrics = {}
-  prefill_stats_device: Metrics | None = None
-  start_epoch = 0
+  env_steps, start_epoch, start, prefill_stats = 0, 0, time.time(), None
   if restore_state_fn is not None:
     restored, env_steps = restore_state_fn(jax.device_get(ts))
     ts = jax.tree.map(lambda new, old: jax.device_put(new, old.sharding), restored, ts)
     start_epoch = int(np.asarray(restored.epoch).reshape(-1)[0])
-  elif prefill_steps > 0:
-    status("prefill")
+  elif plan.prefill_steps > 0:
+    hooks.status("prefill")
     # Not fetched here: dispatch is asynchronous, so the prefill runs on the device while the
     # first epoch's program is traced and compiled (a start-up overlap of seconds on a CPU).
-    ts, prefill_stats_device = prefill_fn(ts)
-    env_steps += prefill_env_steps
-  metrics: Metrics = dict(prefill_metrics)
-  # Only the params are copied out (not the optimiser states): fewer device ops per epoch.
-  last_good = _unreplicate(ts.learner.agent_params())
+    ts, prefill_stats = pmap(rep(programs.prefill), donate_argnums=(0,))(ts)
+    env_steps += plan.prefill_env_steps
   prof = profile_lib.make_profiler(profile_dir, profile_trace_epochs)
-
-  for epoch in range(start_epoch, num_epochs):
-    if epoch == start_epoch:
-      status(f"epoch {epoch + 1}")
-    t0 = time.time()
-    prof.epoch_start(epoch - start_epoch)
-    ts, m = epoch_fn(ts)
-    if prefill_stats_device is not None:
-      prefill_metrics.update(_prefill_host_metrics(prefill_stats_device, replicated))
-      prefill_stats_device = None
-    prof.device_done((ts, m))
-    # One transfer of the replicated metrics, then the first device's row on the host (slicing
-    # on the device first would dispatch one op per metric).
-    m = _host_metrics(_unreplicate(jax.device_get(m)), replicated)
-    epoch_time = time.time() - t0
-    env_steps += env_steps_per_epoch
-    metrics = _epoch_metrics(m, prefill_metrics, replicated)
-    metrics.update(
-      {
-        "training/epoch": epoch + 1,
-        "training/env_steps": env_steps,
-        "training/sps": (replicas or 1) * env_steps_per_epoch / epoch_time,
-        "training/epoch_time": epoch_time,
-        "training/walltime": time.time() - start,
-      }
-    )
-    if np.any(metrics["training/nonfinite"] > 0) and stop_on_nonfinite:
-      if progress_fn is not None:
-        progress_fn(env_steps, metrics)
-      raise NonFiniteLossError(
-        f"non-finite loss in epoch {epoch + 1} (env step {env_steps}); "
-        "`params` holds the last good parameters",
-        epoch=epoch + 1,
-        env_steps=env_steps,
-        params=last_good,
-        metrics=metrics,
-      )
-    last_good = _unreplicate(ts.learner.agent_params())
-    timed_out = time_limit_s is not None and time.time() - start >= time_limit_s
-    last = epoch == num_epochs - 1 or timed_out
-    if eval_fn is not None and ((epoch + 1) % eval_every == 0 or last):
-      status("eval")
-      with prof.span("eval"):
-        metrics.update(eval_fn(last_good, epoch + 1))
-      if stop_fn is not None and stop_fn(metrics):
-        last = True
-    metrics["training/stopped_early"] = float(last and epoch != num_epochs - 1)
-    if progress_fn is not None:
-      progress_fn(env_steps, metrics)
-    status("training")
-    with prof.span("checkpoint"):
-      if checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
-        checkpoint_fn(epoch + 1, env_steps, last_good)
-      if state_checkpoint_fn is not None and ((epoch + 1) % checkpoint_every == 0 or last):
-        state_checkpoint_fn(epoch + 1, env_steps, jax.device_get(ts))
-    prof.epoch_end()
-    if last:
-      break
-
+  epoch_fn = pmap(rep(programs.training_epoch), donate_argnums=(0,))
+  ts, last_good, metrics = _epoch_loop(
+    epoch_fn, ts, plan, hooks, prof, start_epoch=start_epoch, env_steps=env_steps,
+    prefill_stats=prefill_stats, replicas=replicas, start=start,
+  )  # fmt: skip
   if prof.enabled:
-    prof.finish(
-      {
-        "rollout_chunk": pmap(rep(rollout_chunk), donate_argnums=(0,)),
-        "update_chunk": pmap(rep(update_chunk), donate_argnums=(0,)),
-        "sample_chunk": pmap(rep(sample_chunk)),
-      },
-      ts,
-      dict(
-        num_envs=num_envs,
-        replicas=replicas,
-        num_chunks=config.num_chunks,
-        steps_per_chunk=steps_per_chunk,
-        updates_per_chunk=updates_per_chunk,
-        updates_per_epoch=updates_per_chunk * config.num_chunks,
-        batch_size=config.batch_size,
-        env_steps_per_epoch=env_steps_per_epoch * (replicas or 1),
-        replay_capacity=config.replay_capacity,
-        replay_row_size=row_size,
-      ),
-    )
+    chunks = {
+      "rollout_chunk": pmap(rep(programs.rollout_chunk), donate_argnums=(0,)),
+      "update_chunk": pmap(rep(programs.update_chunk), donate_argnums=(0,)),
+      "sample_chunk": pmap(rep(programs.sample_chunk)),
+    }
+    prof.finish(chunks, ts, _profile_sizes(config, plan, num_envs, replicas, programs.row_size))
+  return make_policy_factory(networks), jax.device_get(last_good), metrics
 
-  if prefill_stats_device is not None:  # no epochs: the prefill's figures are the metrics
-    metrics.update(_prefill_host_metrics(prefill_stats_device, replicated))
-  params = jax.device_get(last_good)
-  return make_policy_factory(networks), params, metrics
+
+def _profile_sizes(
+  config: SACConfig, plan: _Plan, num_envs: int, replicas: int | None, row_size: int
+) -> dict[str, Any]:
+  """The epoch's sizes that `profile.json` records beside the timings."""
+  return dict(
+    num_envs=num_envs,
+    replicas=replicas,
+    num_chunks=config.num_chunks,
+    steps_per_chunk=plan.steps_per_chunk,
+    updates_per_chunk=plan.updates_per_chunk,
+    updates_per_epoch=plan.updates_per_chunk * config.num_chunks,
+    batch_size=config.batch_size,
+    env_steps_per_epoch=plan.env_steps_per_epoch * (replicas or 1),
+    replay_capacity=config.replay_capacity,
+    replay_row_size=row_size,
+  )
 
 
 def make_policy_factory(
