@@ -295,7 +295,7 @@ def _reproduce_one(
       return
   env = envs_mjx.make(task, method=method, **env_overrides)
   final_kw = dict(
-    num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+    num_control_steps=env.episode_control_steps,
     success_episodes=args.success_episodes,
     force_episodes=args.force_episodes,
     comp_runs=args.comp_runs,
@@ -374,20 +374,12 @@ def _train_seed_batch(
 ) -> tuple[Any, dict, tuple[list, list, list, list]]:
   """Trains the seeds ``chunk`` at once (replicas) with a curve eval every ``eval_every``
   epochs; returns (params, metrics, (curve env steps, walltime, returns, successes))."""
-  import jax
-
   from impjax import metrics as metrics_lib
+  from impjax.agents import acting
   from impjax.agents import train as sac_train
 
   steps_c, wall_c, ret_c, succ_c = [], [], [], []
-
-  def eval_fn(params, epoch, chunk=chunk):
-    key = jax.random.fold_in(jax.random.PRNGKey(eval_seed), epoch)
-    outs = [jax.device_get(curve_eval(replica(params.policy, g), key)) for g in range(len(chunk))]
-    return {
-      "eval/episode_return": np.array([float(np.mean(o["episode_return"])) for o in outs]),
-      "eval/episode_success": np.array([float(np.mean(o["success"] > 0.5)) for o in outs]),
-    }
+  eval_fn = acting.make_replica_eval_fn(curve_eval, num_replicas=len(chunk), seed=eval_seed)
 
   def progress(steps, metrics, steps_c=steps_c, wall_c=wall_c, ret_c=ret_c, succ_c=succ_c):
     if "eval/episode_return" in metrics:

@@ -5,9 +5,9 @@ takes its next decision at once instead of idling while others finish theirs. A 
 (obs at the decision, action taken, primitive reward, obs after it) is emitted for the envs
 whose primitive finished and whose transition is valid; the caller inserts it masked.
 
-Info keys an env lists in `persistent_info_keys` (or the caller passes as `keep_info`) describe
-the env rather than the episode (e.g. the adaptive gains `beta`, `gamma`): `set_info` writes them
-after reset and auto-resets keep them, so one batch can hold envs with different settings.
+The batch itself (vmapped, auto-reset, persistent info such as the adaptive gains) is the env
+layer's `envs_mjx.wrappers.AutoReset`; `batched`, `set_info` and `persistent_keys` are its
+helpers, re-exported here.
 """
 
 from __future__ import annotations
@@ -21,8 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs_mjx import wrappers
+from envs_mjx.wrappers import batched, persistent_keys, set_info
 from impjax.agents import networks as networks_lib
 from impjax.agents.types import PrimitiveEnv, Transition
+
+__all__ = ["batched", "persistent_keys", "set_info"]  # the env wrappers' names, re-exported
+_select = wrappers.select
 
 Params = Any
 PolicyFn = Callable[[Params, jax.Array, jax.Array], jax.Array]
@@ -36,50 +41,6 @@ class RolloutState:
   decision_obs: jax.Array  # [N, obs]
   decision_action: jax.Array  # [N, K + P]
   episode_return: jax.Array  # [N], sum of primitive rewards this episode
-
-
-def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
-  """Per-env `where` over pytrees with a leading batch axis."""
-
-  def sel(a, b):
-    p = pred.reshape(pred.shape + (1,) * (b.ndim - 1))
-    # Keep `on_false`'s dtype so both `lax.cond` branches agree even if reset and step differ.
-    return jnp.where(p, a, b).astype(b.dtype)
-
-  return jax.tree.map(sel, on_true, on_false)
-
-
-def persistent_keys(env: PrimitiveEnv, keep_info: Sequence[str] = ()) -> tuple[str, ...]:
-  """The env's `persistent_info_keys` plus `keep_info`, in order, without repeats."""
-  return tuple(dict.fromkeys((*getattr(env, "persistent_info_keys", ()), *keep_info)))
-
-
-def set_info(env_state: Any, values: Mapping[str, Any]) -> Any:
-  """`env_state` (a batch) with `info[k]` set to `values[k]` for every env.
-
-  Each value is broadcast to the batch and cast to the dtype the env uses for that key, so the
-  state's structure, shapes and dtypes do not change (an unknown key raises `KeyError`).
-  """
-  if not values:
-    return env_state
-  info = dict(env_state.info)
-  for k, v in values.items():
-    old = info[k]
-    info[k] = jnp.broadcast_to(jnp.asarray(v, old.dtype), old.shape)
-  return env_state.replace(info=info)
-
-
-def batched(env: PrimitiveEnv, method: str) -> Callable:
-  """`jit(vmap(env.<method>))`, one per env object.
-
-  Nested inside the prefill, training-epoch and eval programs, the same jitted function is
-  traced once and its jaxpr reused (JAX caches traces per function and input shapes): tracing
-  MJX's step in Python costs seconds on a small CPU, every time a new program contains it.
-  """
-  cache = env.__dict__.setdefault("_impjax_batched", {})
-  if method not in cache:
-    cache[method] = jax.jit(jax.vmap(getattr(env, method)))
-  return cache[method]
 
 
 def init_rollout(env: PrimitiveEnv, keys: jax.Array) -> RolloutState:
@@ -107,10 +68,9 @@ def control_step(
   """One control step for the whole batch; returns (rollout, transitions, mask, stats).
 
   `mask` marks the rows of `transitions` that may be stored. Envs whose episode ended are
-  reset with a fresh `env.reset` (freshly randomised; computed only if any env is done), keeping
-  their `persistent_keys(env, keep_info)` info entries.
+  reset by `wrappers.AutoReset(env, keep_info)` (fresh, freshly randomised resets that keep
+  their `persistent_keys(env, keep_info)` info entries).
   """
-  keep = persistent_keys(env, keep_info)
   key_policy, key_reset = jax.random.split(key)
   state = rollout.env_state
   n = rollout.decision_obs.shape[0]
@@ -121,10 +81,9 @@ def control_step(
   decision_obs = _select(needs, state.obs, rollout.decision_obs)
   decision_action = _select(needs, action, rollout.decision_action)
 
-  nstate = batched(env, "control_step")(state, action)
+  nstate, next_env_state, done = wrappers.AutoReset(env, keep_info).step(state, action, key_reset)
   finished = nstate.info["primitive_done"].astype(bool)
   valid = nstate.info["transition_valid"].astype(bool)
-  done = finished & (nstate.done > 0.5)
   reward = jnp.where(finished, nstate.reward, 0.0)
   mask = finished & valid
   if terminals_all_false:
@@ -153,13 +112,6 @@ def control_step(
     "dropped_transitions": jnp.sum(finished & ~valid, dtype=jnp.float32),
   }
 
-  def reset_done(s):
-    fresh = batched(env, "reset")(jax.random.split(key_reset, n))
-    if keep:
-      fresh = fresh.replace(info={**fresh.info, **{k: s.info[k] for k in keep}})
-    return _select(done, fresh, s)
-
-  next_env_state = jax.lax.cond(jnp.any(done), reset_done, lambda s: s, nstate)
   new_rollout = RolloutState(
     env_state=next_env_state,
     decision_obs=decision_obs,
@@ -361,12 +313,12 @@ def make_eval_fn(
     return eval_fn
 
   info = {k: jnp.asarray(v) for k, v in (replica_info or {}).items()}
-  batched = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
+  batched_eval = jax.jit(jax.vmap(evaluator, in_axes=(0, None, 0)))
 
   def replica_eval_fn(params: Any, epoch: int) -> dict[str, Any]:
     t0 = time.time()
     key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-    results = jax.device_get(batched(params.policy, key, info))
+    results = jax.device_get(batched_eval(params.policy, key, info))
     count = jax.tree.leaves(params.policy)[0].shape[0]
     rows = [summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
     out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
@@ -374,3 +326,24 @@ def make_eval_fn(
     return out
 
   return replica_eval_fn
+
+
+def make_replica_eval_fn(
+  evaluator: Callable, *, num_replicas: int, seed: int = 0
+) -> Callable[[Any, int], dict[str, Any]]:
+  """An `eval_fn` for replicated `train` that runs an existing `make_evaluator` program once per
+  replica (no new program to compile, unlike `make_eval_fn`'s vmap over replicas): every
+  replica on the same episodes, each `eval/*` summary a float64 array `[G]`."""
+
+  def eval_fn(params: Any, epoch: int) -> dict[str, Any]:
+    t0 = time.time()
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
+    rows = [
+      summarize_eval(evaluator(jax.tree.map(lambda x, g=g: x[g], params.policy), key))
+      for g in range(num_replicas)
+    ]
+    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    out["eval/epoch_eval_time"] = time.time() - t0
+    return out
+
+  return eval_fn
