@@ -260,6 +260,12 @@ class PandaPrimitiveEnv:
     return self._mjx_model
 
   @property
+  def episode_control_steps(self) -> int:
+    """Control steps that cover one whole episode: the horizon plus the longest primitive's
+    calls (a primitive started at the last step runs on past it). Evaluators use it."""
+    return self.config.horizon + max(self.config.primitives.max_calls)
+
+  @property
   def dt(self) -> float:
     return self.config.control_dt
 

@@ -47,6 +47,11 @@ class ToyPrimitiveEnv:
   def action_size(self) -> int:
     return self.num_primitives + self.max_param_dim
 
+  @property
+  def episode_control_steps(self) -> int:
+    """Control steps that cover one whole episode (the horizon plus the longest primitive)."""
+    return self.horizon + max(self.durations)
+
   def _obs(self, features: jax.Array, t: jax.Array) -> jax.Array:
     return jnp.concatenate([features, (t / self.horizon)[None]]).astype(jnp.float32)
 

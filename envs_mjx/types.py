@@ -32,6 +32,11 @@ class PrimitiveEnv(Protocol):
   num_primitives: int
   max_param_dim: int
 
+  @property
+  def episode_control_steps(self) -> int:
+    """Control steps that cover one whole episode (what an evaluator scans)."""
+    ...
+
   def reset(self, rng: jax.Array) -> Any: ...
 
   def step(self, state: Any, action: jax.Array) -> Any: ...

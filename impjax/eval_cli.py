@@ -51,7 +51,7 @@ def evaluate_run(
     env,
     networks,
     num_envs=episodes,
-    num_control_steps=env.config.horizon + max(env.config.primitives.max_calls),
+    num_control_steps=env.episode_control_steps,
     deterministic=deterministic,
   )
   out = jax.device_get(evaluator(params.policy, jax.random.PRNGKey(seed)))

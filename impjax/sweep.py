@@ -174,7 +174,6 @@ def run(args: argparse.Namespace) -> int:
     env, sac, betas, gammas, env_overrides, sac_overrides, out = _setup(args)
   except ValueError as e:
     return _error(str(e))
-  horizon = env.config.horizon
   t0 = time.time()
 
   def progress(env_steps: int, metrics: dict) -> None:
@@ -197,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
       seed=args.seed,
       eval_envs=args.eval_envs,
       eval_every=args.eval_every,
-      num_control_steps=horizon + max(env.config.primitives.max_calls),
+      num_control_steps=env.episode_control_steps,
       progress_fn=progress,
     )
   except ValueError as e:

@@ -108,12 +108,11 @@ def train_run(
   # Eval cadence: --eval-every (epochs) wins; None lets `train` take the config's
   # `eval_every_env_steps` (the preset's, or --eval-every-steps).
   eval_every = run_cfg.get("eval_every")
-  horizon = env.config.horizon
   eval_fn = sac_train.make_eval_fn(
     env,
     sac,
     num_envs=run_cfg["eval_envs"],
-    num_control_steps=horizon + max(env.config.primitives.max_calls),
+    num_control_steps=env.episode_control_steps,
     seed=run_cfg["seed"] + 10_000,
   )
 
