@@ -82,6 +82,16 @@ class CompileStats:
   cache_writes: int = 0
   saved_s: float = 0.0  # compile time the hits saved (as recorded when they were written)
 
+  def since(self, earlier: CompileStats) -> CompileStats:
+    """The counts added after `earlier` (a snapshot of the same process)."""
+    return CompileStats(
+      programs=self.programs - earlier.programs,
+      compile_s=self.compile_s - earlier.compile_s,
+      cache_hits=self.cache_hits - earlier.cache_hits,
+      cache_writes=self.cache_writes - earlier.cache_writes,
+      saved_s=self.saved_s - earlier.saved_s,
+    )
+
   def summary(self) -> str:
     """One line, e.g. '5 XLA programs in 41.0 s; cache: 3 hits (saved 120 s), 2 written'."""
     parts = [f"{self.programs} XLA program{'s' * (self.programs != 1)} in {self.compile_s:.1f} s"]

@@ -24,10 +24,16 @@ PHASE_LABELS = {
 
 
 class StartupTimer:
-  """Records phases until `done`; `t0` is the process's start of work (default: now)."""
+  """Records phases until `done`. Give `t0`, the process's start of work, for a process's first
+  run (its time before the first phase is the "python + imports" row); without it the timer
+  starts now and counts only the compiles after that (a later run in the same process)."""
 
   def __init__(self, t0: float | None = None):
+    self.from_process_start = t0 is not None
     self.t0 = time.time() if t0 is None else t0
+    self.stats0 = (
+      _compile_cache.CompileStats() if self.from_process_start else _compile_cache.compile_stats()
+    )
     self.phases: list[tuple[str, float, _compile_cache.CompileStats]] = []
     self.done = False
     self._end: tuple[float, _compile_cache.CompileStats] | None = None
@@ -53,11 +59,9 @@ class StartupTimer:
     end_t, end_stats = self._end or (time.time(), _compile_cache.compile_stats())
     marks = [*self.phases, ("end", end_t, end_stats)]
     rows = []
-    if self.phases and self.phases[0][1] > self.t0:
+    if self.from_process_start and self.phases and self.phases[0][1] > self.t0:
       first = self.phases[0]
-      rows.append(
-        _row("python + imports", self.t0, first[1], _compile_cache.CompileStats(), first[2])
-      )
+      rows.append(_row("python + imports", self.t0, first[1], self.stats0, first[2]))
     for (name, t, stats), (_, t_next, stats_next) in zip(marks, marks[1:], strict=False):
       rows.append(_row(name, t, t_next, stats, stats_next))
     # The first training epoch ends where the phase after "epoch 1" begins (an eval, or the
@@ -71,7 +75,7 @@ class StartupTimer:
       "first_epoch_s": first_epoch,
       "phases": rows,
       "cache_dir": _compile_cache.active_cache_dir(),
-      "summary": end_stats.summary(),
+      "summary": end_stats.since(self.stats0).summary(),
     }
 
   def describe(self) -> str:

@@ -69,6 +69,9 @@ def check_devices(num_envs: int, sac: Any, device_count: int) -> None:
     )
 
 
+_RUNS_STARTED: list[str] = []  # train_run calls of this process so far (start-up timing)
+
+
 def train_run(
   run_cfg: dict,
   out: str,
@@ -93,7 +96,9 @@ def train_run(
   from impjax.metrics import reaches_target
   from impjax.startup import StartupTimer
 
-  startup = StartupTimer(impjax.START_TIME)
+  # The process's start counts for its first run only (the suite trains several in one process).
+  startup = StartupTimer(None if _RUNS_STARTED else impjax.START_TIME)
+  _RUNS_STARTED.append(out)
   if resume and checkpoint.latest_step(out) is None:
     return _error(f"{out} has no checkpoint to resume from")
   startup.enter("build")

@@ -33,3 +33,30 @@ def test_breakdown_phases_and_first_epoch(monkeypatch):
   assert b["first_epoch_s"] == pytest.approx(20.0 - 9.0)  # where the eval began
   assert b["total_s"] == pytest.approx(26.0 - 9.0)
   assert "start-up 17.0 s" in timer.describe()
+
+
+def test_a_later_run_in_the_same_process_counts_from_its_own_start(monkeypatch):
+  # The suite trains several runs in one process: the second run's start-up must not include
+  # the first run's time or compiles (it once reported "python + imports 2050 s").
+  clock = iter([100.0, 101.0, 103.0, 110.0, 115.0])  # timer made, build, init, epoch 1, training
+  before = _compile_cache.CompileStats(programs=104, compile_s=9.0, cache_hits=104)
+  stats = iter(
+    [
+      before,
+      before,
+      _compile_cache.CompileStats(programs=105, compile_s=10.0, cache_hits=105),
+      _compile_cache.CompileStats(programs=106, compile_s=12.5, cache_hits=106),
+      _compile_cache.CompileStats(programs=107, compile_s=15.0, cache_hits=107),
+    ]
+  )
+  monkeypatch.setattr(startup.time, "time", lambda: next(clock))
+  monkeypatch.setattr(startup._compile_cache, "compile_stats", lambda: next(stats))
+  timer = startup.StartupTimer()
+  for phase in ("build", "init", "epoch 1", "training"):
+    timer.enter(phase)
+  b = timer.breakdown()
+  rows = {r["phase"]: r for r in b["phases"]}
+  assert list(rows) == ["build", "init", "epoch 1"]
+  assert rows["build"]["programs"] == 1 and rows["epoch 1"]["compile_s"] == pytest.approx(2.5)
+  assert b["first_epoch_s"] == pytest.approx(15.0) and b["total_s"] == pytest.approx(15.0)
+  assert b["summary"].startswith("3 XLA programs in 6.0 s")
