@@ -218,7 +218,21 @@ def run_suite(
     results.append(result)
     if export:
       export_run(run_dir, os.path.join(export, run.name))
-      with open(os.path.join(export, "summary.md"), "w") as f:
-        f.write(summary_table(results))
+      write_summary(name, export)
   print(summary_table(results))
   return 0
+
+
+def write_summary(name: str, export: str) -> str:
+  """`export/summary.md`: every run of suite `name` exported there so far (from their
+  eval.json, in the suite's order), not only the runs of this invocation."""
+  rows = []
+  for run in SUITES[name]:
+    path = os.path.join(export, run.name, "eval.json")
+    if os.path.exists(path):
+      with open(path) as f:
+        rows.append(json.load(f))
+  table = summary_table(rows)
+  with open(os.path.join(export, "summary.md"), "w") as f:
+    f.write(table)
+  return table

@@ -67,5 +67,9 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert os.listdir(exported / "params") == ["7"]  # the final params, no checkpoints
   table = (tmp_path / "data" / "summary.md").read_text()
   assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 |" in table
+  # Another part of the suite exported later: the table keeps the earlier rows.
+  assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
+  table = (tmp_path / "data" / "summary.md").read_text()
+  assert table.count("| door-imp-hrl-s") == 3 and "| lift-maple-s0 |" in table
   with pytest.raises(ValueError, match="valid suites"):
     suite.run_suite("tpu")
