@@ -10,7 +10,10 @@ import pytest
 
 from impjax import cli, deploy_sim, export
 
-TRAINED_DOOR = "/work/runs/main-default"  # a Door IMP-HRL run (eval --best: 99 % in MJX)
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Trained runs committed by the learning suite (config.json, final params/, eval.json: `impjax
+# eval` in MJX on 100 episodes), so the closed-loop check runs everywhere, CI included.
+SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite")
 
 
 def test_closed_loop_lift_runs(tmp_path):
@@ -28,17 +31,20 @@ def test_closed_loop_lift_runs(tmp_path):
   assert all(len(p) >= 1 for p in out["sample_primitives"])
 
 
-@pytest.mark.skipif(
-  not os.path.isdir(os.path.join(TRAINED_DOOR, "best")), reason="no trained Door run here"
-)
-def test_closed_loop_trained_door_matches_mjx_eval(tmp_path):
-  """The trained Door policy, exported and run in MuJoCo C, succeeds within 10 points of its
-  MJX evaluation (eval_best.json; 20 episodes here)."""
-  out = str(tmp_path / "door")
-  assert cli.main(["export", TRAINED_DOOR, "--out", out, "--best"]) == 0
-  res = deploy_sim.closed_loop(out, episodes=20, seed=1)
-  path = os.path.join(TRAINED_DOOR, "eval_best.json")
-  mjx_rate = json.load(open(path))["success_rate"] if os.path.exists(path) else 0.99
-  print(f"closed loop {100 * res['success_rate']:.0f} % vs MJX eval {100 * mjx_rate:.0f} %")
-  assert abs(res["success_rate"] - mjx_rate) <= 0.10 + 1e-9
+@pytest.mark.parametrize("run", ["door-imp-hrl-s0", "lift-imp-hrl-s0"])
+def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, run):
+  """A trained IMP-HRL policy, exported and run by the numpy runtime in MuJoCo C for 40
+  episodes, succeeds within 10 points of its MJX evaluation (the record's eval.json, 100
+  episodes). 40, not 20: one episode is then 2.5 points, so a platform's float differences
+  flipping one episode cannot decide the check."""
+  record = os.path.join(SUITE_RECORDS, run)
+  if not os.path.isdir(os.path.join(record, "params")):
+    pytest.skip(f"{record} is not in this checkout")
+  out = str(tmp_path / run)
+  assert cli.main(["export", record, "--out", out]) == 0
+  res = deploy_sim.closed_loop(out, episodes=40, seed=0)
+  with open(os.path.join(record, "eval.json")) as f:
+    mjx_rate = json.load(f)["success_rate"]
+  print(f"{run}: closed loop {100 * res['success_rate']:.0f} % vs MJX eval {100 * mjx_rate:.0f} %")
   assert np.isfinite(res["success_rate"])
+  assert abs(res["success_rate"] - mjx_rate) <= 0.10 + 1e-9
