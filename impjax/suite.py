@@ -235,4 +235,31 @@ def write_summary(name: str, export: str) -> str:
   table = summary_table(rows)
   with open(os.path.join(export, "summary.md"), "w") as f:
     f.write(table)
+  write_curves(name, export)
   return table
+
+
+def write_curves(name: str, export: str) -> str | None:
+  """`export/curves.png`: every exported run's eval success against env steps, one panel per
+  task, one line per run, the suite's 90 % as a dotted line (None if no run has an eval)."""
+  from impjax import plots
+  from impjax.run_logging import read_metrics
+
+  panels: dict[str, dict[str, dict[str, Any]]] = {}
+  for run in SUITES[name]:
+    run_dir = os.path.join(export, run.name)
+    if not os.path.exists(os.path.join(run_dir, "metrics.jsonl")):
+      continue
+    evals = [r for r in read_metrics(run_dir) if "eval/episode_success" in r]
+    if not evals:
+      continue
+    x = [r["training/env_steps"] for r in evals]
+    y = [r["eval/episode_success"] for r in evals]
+    panels.setdefault(run.task, {})[f"{run.method} s{run.seed}"] = dict(
+      x=x, mean=y, std=[0.0] * len(y), target=TARGET
+    )
+  if not panels:
+    return None
+  path = os.path.join(export, "curves.png")
+  plots.learning_curves(panels, path=path, ylabel="eval success (32 episodes)")
+  return path

@@ -40,8 +40,10 @@ def _fake_train(calls):
     os.makedirs(os.path.join(run_dir, "params", "7"), exist_ok=True)
     open(os.path.join(run_dir, "params", "7", "x"), "w").close()
     os.makedirs(os.path.join(run_dir, "checkpoints", "7"), exist_ok=True)
-    for name in ("config.json", "metrics.jsonl"):
-      open(os.path.join(run_dir, name), "w").write("{}\n")
+    open(os.path.join(run_dir, "config.json"), "w").write("{}\n")
+    rows = [{"training/env_steps": 10_000 * i, "eval/episode_success": 0.3 * i} for i in (1, 3)]
+    with open(os.path.join(run_dir, "metrics.jsonl"), "w") as f:
+      f.writelines(json.dumps(r) + "\n" for r in rows)
     result = dict(
       task=run.task, method=run.method, seed=run.seed, success_rate=0.97,
       max_force_mean=120.0, max_force_std=10.0, compositionality=0.9,
@@ -71,5 +73,8 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
   table = (tmp_path / "data" / "summary.md").read_text()
   assert table.count("| door-imp-hrl-s") == 3 and "| lift-maple-s0 |" in table
+  # The curves of every exported run, one panel per task.
+  png = (tmp_path / "data" / "curves.png").read_bytes()
+  assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5_000
   with pytest.raises(ValueError, match="valid suites"):
     suite.run_suite("tpu")
