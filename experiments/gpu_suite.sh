@@ -121,5 +121,7 @@ case $PIECE in
       --json $W/scaling.json ;;
   *) echo "unknown piece $PIECE"; exit 2 ;;
 esac
-# Results without checkpoints (small), one tarball.
-tar -C $W --exclude='checkpoints' --exclude='tb' -czf "$OUT/$PIECE.tgz" . && ls -la "$OUT"
+# Results without checkpoints or params (small: a tarball over 16 MiB does not come back), one
+# tarball.
+tar -C $W --exclude='checkpoints' --exclude='tb' --exclude='*/params/*' --exclude='*/best/*' \
+  -czf "$OUT/$PIECE.tgz" . && ls -la "$OUT"
