@@ -320,12 +320,22 @@ def make_eval_fn(
     key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
     results = jax.device_get(batched_eval(params.policy, key, info))
     count = jax.tree.leaves(params.policy)[0].shape[0]
-    rows = [summarize_eval(jax.tree.map(lambda x, g=g: x[g], results)) for g in range(count)]
-    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    out["eval/epoch_eval_time"] = time.time() - t0
-    return out
+    rows = [summarize_eval(_replica(results, g)) for g in range(count)]
+    return _stack_replica_rows(rows, time.time() - t0)
 
   return replica_eval_fn
+
+
+def _replica(tree: Any, g: int) -> Any:
+  """Replica g of a pytree with a leading replica axis."""
+  return jax.tree.map(lambda x: x[g], tree)
+
+
+def _stack_replica_rows(rows: list[dict[str, float]], seconds: float) -> dict[str, Any]:
+  """Per-replica `summarize_eval` rows -> one float64 array `[G]` per summary, plus the time."""
+  out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+  out["eval/epoch_eval_time"] = seconds
+  return out
 
 
 def make_replica_eval_fn(
@@ -338,12 +348,7 @@ def make_replica_eval_fn(
   def eval_fn(params: Any, epoch: int) -> dict[str, Any]:
     t0 = time.time()
     key = jax.random.fold_in(jax.random.PRNGKey(seed), epoch)
-    rows = [
-      summarize_eval(evaluator(jax.tree.map(lambda x, g=g: x[g], params.policy), key))
-      for g in range(num_replicas)
-    ]
-    out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    out["eval/epoch_eval_time"] = time.time() - t0
-    return out
+    rows = [summarize_eval(evaluator(_replica(params.policy, g), key)) for g in range(num_replicas)]
+    return _stack_replica_rows(rows, time.time() - t0)
 
   return eval_fn
