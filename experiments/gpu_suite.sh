@@ -61,9 +61,9 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
   local limit=$1 a=$2 b=$3
   shift 3
   # `timeout` keeps the piece inside its call so the tarball is always written.
-  XLA_PYTHON_CLIENT_MEM_FRACTION=${MEMF:-0.45} timeout 500 python3 -m impjax.cli reproduce \
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${MEMF:-0.45} timeout $((limit + 200)) python3 -m impjax.cli reproduce \
     "${common[@]}" --time-limit "$limit" --out $W/$a $A_ARGS >$W/$a.log 2>&1 &
-  XLA_PYTHON_CLIENT_MEM_FRACTION=${MEMF:-0.45} timeout 500 python3 -m impjax.cli reproduce \
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${MEMF:-0.45} timeout $((limit + 200)) python3 -m impjax.cli reproduce \
     "${common[@]}" --time-limit "$limit" --out $W/$b $B_ARGS >$W/$b.log 2>&1 &
   wait
   tail -5 $W/$a.log $W/$b.log
