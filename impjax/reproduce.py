@@ -112,6 +112,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--export", default=None, metavar="DIR", help="suite: copy each finished run's record to DIR"
   )
+  p.add_argument(
+    "--jobs",
+    type=int,
+    default=1,
+    metavar="N",
+    help="suite: train up to N runs at once, each in its own process (log: OUT/RUN.log)",
+  )
 
 
 def _error(msg: str) -> int:
@@ -176,7 +183,12 @@ def run(args: argparse.Namespace) -> int:
       return _error(f"unknown suite {args.suite!r}; valid suites: {', '.join(suite.SUITES)}")
     try:
       return suite.run_suite(
-        args.suite, args.out, args.export, args.suite_only, progress=not args.no_progress
+        args.suite,
+        args.out,
+        args.export,
+        args.suite_only,
+        progress=not args.no_progress,
+        jobs=args.jobs,
       )
     except ValueError as e:
       return _error(str(e))

@@ -10,6 +10,12 @@ interrupted one resumes from its last checkpoint. ``--export DIR`` copies what a
 ``DIR/<task>-<method>-s<seed>/`` and writes ``DIR/summary.md``, the table of docs/results.md.
 
 ``--suite gpu`` is the same for all four tasks at GPU sizes (the device issue).
+
+``--jobs N`` trains up to N runs at once, each in its own ``impjax reproduce --suite NAME
+--suite-only RUN`` process with its log in ``OUT/RUN.log``: at 128 envs one run leaves most of a
+GPU idle (six such processes on one H100 each kept 500-880 env steps/s, docs/results.md), and on
+a CPU one job per core or two. On a GPU each job gets ``0.9 / N`` of its memory
+(``XLA_PYTHON_CLIENT_MEM_FRACTION``) unless that is set already.
 """
 
 from __future__ import annotations
@@ -19,7 +25,10 @@ import json
 import math
 import os
 import shutil
+import subprocess
+import sys
 import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 TARGET = 0.9  # the suite's success threshold (time-to-90 %, and >= 90 % final)
@@ -184,27 +193,92 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   return "\n".join(lines) + "\n"
 
 
+def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]:
+  """The command line of one `--jobs` worker: this suite's `run` alone, in its own process."""
+  argv = [sys.executable, "-m", "impjax.cli", "reproduce", "--suite", name]
+  argv += ["--suite-only", run.name, "--out", out]
+  return argv + ([] if progress else ["--no-progress"])
+
+
+def _launch(argv: list[str], log_path: str, env: dict[str, str]) -> subprocess.Popen:
+  log = open(log_path, "a")  # noqa: SIM115 - the child owns it until it exits
+  return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env)
+
+
+def run_jobs(
+  name: str,
+  runs: Sequence[SuiteRun],
+  out: str,
+  jobs: int,
+  progress: bool = True,
+  launch: Callable[[list[str], str, dict[str, str]], Any] | None = None,
+  poll_s: float = 5.0,
+) -> list[str]:
+  """Trains `runs` in up to `jobs` worker processes at once; returns the names that failed.
+
+  Each worker is `job_command(...)` with its output in ``out/<run>.log``; a run already
+  finished is not started again (the workers skip it too).
+  """
+  import jax
+
+  launch = launch or _launch
+  env = dict(os.environ)
+  if jax.default_backend() != "cpu" and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in env:
+    env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / jobs:.3f}"
+  os.makedirs(out, exist_ok=True)
+  todo = [r for r in runs if not finished(os.path.join(out, r.name))]
+  active: dict[str, Any] = {}
+  failed: list[str] = []
+  while todo or active:
+    while todo and len(active) < jobs:
+      run = todo.pop(0)
+      log = os.path.join(out, f"{run.name}.log")
+      print(f"{run.name}: started (log {log})", flush=True)
+      active[run.name] = launch(job_command(name, run, out, progress), log, env)
+    for run_name, proc in list(active.items()):
+      code = proc.poll()
+      if code is None:
+        continue
+      del active[run_name]
+      if code != 0 or not finished(os.path.join(out, run_name)):
+        failed.append(run_name)
+        print(f"{run_name}: worker exited with code {code} (see its log)", flush=True)
+      else:
+        print(f"{run_name}: finished", flush=True)
+    if active:
+      time.sleep(poll_s)
+  return failed
+
+
 def run_suite(
   name: str,
   out: str | None = None,
   export: str | None = None,
   only: str | None = None,
   progress: bool = True,
+  jobs: int = 1,
+  poll_s: float = 5.0,
 ) -> int:
-  """Runs (or continues) suite `name`; `only` filters runs by name prefix (e.g. 'door')."""
+  """Runs (or continues) suite `name`; `only` filters runs by name prefix (e.g. 'door');
+  `jobs` > 1 trains that many runs at once in worker processes (`run_jobs`)."""
   if name not in SUITES:
     raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}")
+  if not (isinstance(jobs, int) and jobs >= 1):
+    raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
   out = out or os.path.join("runs", f"suite-{name}")
   runs = [r for r in SUITES[name] if only is None or r.name.startswith(only)]
   if not runs:
     raise ValueError(f"no run of suite {name!r} starts with {only!r}")
+  failed = run_jobs(name, runs, out, jobs, progress, poll_s=poll_s) if jobs > 1 else []
   results = []
   for i, run in enumerate(runs):
     run_dir = os.path.join(out, run.name)
+    if run.name in failed:
+      continue
     if finished(run_dir):
       with open(os.path.join(run_dir, "eval.json")) as f:
         result = json.load(f)
-      print(f"[{i + 1}/{len(runs)}] {run.name}: done before ({100 * result['success_rate']:.0f} %)")
+      print(f"[{i + 1}/{len(runs)}] {run.name}: done ({100 * result['success_rate']:.0f} %)")
     else:
       print(f"[{i + 1}/{len(runs)}] {run.name}: training in {run_dir}", flush=True)
       t0 = time.time()
@@ -220,6 +294,9 @@ def run_suite(
       export_run(run_dir, os.path.join(export, run.name))
       write_summary(name, export)
   print(summary_table(results))
+  if failed:
+    print(f"failed: {', '.join(failed)} (their logs are in {out}; run again to resume them)")
+    return 1
   return 0
 
 

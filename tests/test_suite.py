@@ -78,3 +78,62 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5_000
   with pytest.raises(ValueError, match="valid suites"):
     suite.run_suite("tpu")
+
+
+class _FakeWorker:
+  """Stands in for a worker process: finishes (writes the run folder) after `polls` polls."""
+
+  def __init__(self, argv, log, fake, polls, code, live):
+    self.argv, self.log, self.polls, self.code, self.live = argv, log, polls, code, live
+    self.fake = fake
+    live.append(self)
+
+  def poll(self):
+    self.polls -= 1
+    if self.polls > 0:
+      return None
+    self.live.remove(self)
+    if self.code == 0:
+      name = self.argv[self.argv.index("--suite-only") + 1]
+      run = next(r for r in suite.SUITES["cpu"] if r.name == name)
+      out = self.argv[self.argv.index("--out") + 1]
+      self.fake(run, os.path.join(out, name))
+    return self.code
+
+
+def test_jobs_run_at_most_n_workers_and_report_failures(tmp_path, monkeypatch, capsys):
+  """`--jobs 2`: never more than two workers alive, each the suite run alone in its own
+  `impjax reproduce --suite cpu --suite-only RUN` process; a failed worker is reported and
+  the others' results are still tabled."""
+  calls, live, peak, argvs = [], [], [0], []
+  fake = _fake_train(calls)
+
+  def launch(argv, log, env):
+    argvs.append(argv)
+    code = 3 if "door-maple-s1" in argv else 0
+    worker = _FakeWorker(argv, log, fake, polls=2, code=code, live=live)
+    peak[0] = max(peak[0], len(live))
+    return worker
+
+  monkeypatch.setattr(suite, "_launch", launch)
+  out = str(tmp_path / "runs")
+  # The first run is finished already: no worker for it.
+  fake(suite.SUITES["cpu"][0], os.path.join(out, suite.SUITES["cpu"][0].name))
+  code = suite.run_jobs("cpu", suite.SUITES["cpu"][:6], out, jobs=2, progress=False,
+                        launch=launch, poll_s=0.0)  # fmt: skip
+  assert code == ["door-maple-s1"]
+  assert peak[0] == 2 and not live
+  assert len(argvs) == 5
+  assert argvs[0][1:] == ["-m", "impjax.cli", "reproduce", "--suite", "cpu", "--suite-only",
+                          "door-imp-hrl-s1", "--out", out, "--no-progress"]  # fmt: skip
+  # Through run_suite: the failed run is named, the exit code says so, the others are tabled.
+  monkeypatch.setattr(suite, "train_and_evaluate", _fake_train([]))
+  assert (
+    suite.run_suite("cpu", str(tmp_path / "r2"), only="door", progress=False, jobs=2, poll_s=0.0)
+    == 1
+  )
+  printed = capsys.readouterr().out
+  assert "failed: door-maple-s1" in printed
+  assert printed.count("| door-") == 5
+  with pytest.raises(ValueError, match="--jobs must be a positive integer"):
+    suite.run_suite("cpu", str(tmp_path / "r3"), jobs=0)
