@@ -11,6 +11,7 @@ Layout of a run folder::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -241,12 +242,11 @@ class RunParams(NamedTuple):
 def load_params(run_dir: str, kind: str = "params") -> RunParams:
   """The env, networks and latest ``kind`` parameters ('params' or 'best') of a run folder."""
   import envs_mjx
-  from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
 
   cfg, step = check_run(run_dir, kind)
   env = envs_mjx.make(cfg["task"], method=cfg["method"], **cfg.get("env_overrides", {}))
-  sac = sac_config.SACConfig(**_tuples(cfg["sac"]))
+  sac = recorded_sac_config(cfg)
   networks = sac_train.make_networks(env, sac)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
   step, params = restore_latest(run_dir, kind, like, on_skip=warn_skipped)
@@ -260,6 +260,24 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   run = load_params(run_dir, kind)
   make_policy = sac_train.make_policy_factory(run.networks)
   return run.env, make_policy(run.params, deterministic=deterministic), run.config
+
+
+def recorded_sac_config(cfg: dict) -> Any:
+  """The SAC config a run folder's config.json recorded (`cfg["sac"]`), as a SACConfig.
+
+  A run resumes and evaluates with the settings it was trained with, even if its preset's
+  defaults changed since; fields added to SACConfig later take their defaults.
+  """
+  from impjax.agents import config as sac_config
+
+  fields = {f.name for f in dataclasses.fields(sac_config.SACConfig)}
+  unknown = sorted(set(cfg["sac"]) - fields)
+  if unknown:
+    raise ValueError(
+      f"config.json's SAC settings {', '.join(unknown)} are not SACConfig fields of this "
+      "impjax version: resume or evaluate the run with the version that trained it"
+    )
+  return sac_config.SACConfig(**_tuples(cfg["sac"]))
 
 
 def _tuples(d: dict) -> dict:

@@ -44,6 +44,11 @@ def build_configs(run_cfg: dict) -> tuple[Any, Any]:
   env_cfg = envs_mjx.default_config(
     run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"]
   )
+  if "sac" in run_cfg:
+    # A recorded run (--resume): the SAC settings it was trained with, not today's preset.
+    from impjax import checkpoint
+
+    return env_cfg, checkpoint.recorded_sac_config(run_cfg)
   sac = sac_config.get_config(run_cfg["preset"], **run_cfg["sac_overrides"])
   if "prefill_env_steps" not in run_cfg["sac_overrides"]:
     # A short run should not spend its whole budget prefilling: cap it at a tenth.

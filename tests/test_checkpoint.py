@@ -27,3 +27,31 @@ def test_missing_run_folder_is_explained(tmp_path):
 
   with pytest.raises(FileNotFoundError, match="not a run folder"):
     checkpoint.read_config(str(tmp_path / "nope"))
+
+
+def test_a_recorded_run_keeps_its_sac_settings_when_the_preset_changes(monkeypatch):
+  """--resume (and eval) rebuild a run's SAC config from config.json's recorded `sac`, not from
+  today's preset: a preset whose defaults changed since (e.g. LayerNorm critics) must not
+  change the networks or the temperature cap under a run half way through."""
+  import dataclasses
+
+  import pytest
+
+  from impjax.agents import config as sac_config
+  from impjax.train_run import build_configs
+
+  run_cfg = dict(
+    task="door", method="imp-hrl", preset="cpu", num_envs=32, env_steps=100_000,
+    env_overrides={}, sac_overrides={},
+  )  # fmt: skip
+  _, before = build_configs(run_cfg)
+  recorded = {**run_cfg, "sac": dataclasses.asdict(before)}
+  new_cpu = sac_config.cpu().replace(q_layer_norm=True, max_alpha=None, batch_size=512)
+  monkeypatch.setitem(sac_config.PRESETS, "cpu", lambda: new_cpu)
+  assert build_configs(run_cfg)[1].q_layer_norm  # a new run takes today's preset
+  _, resumed = build_configs(recorded)
+  assert resumed == before and not resumed.q_layer_norm and resumed.max_alpha == before.max_alpha
+  assert checkpoint.recorded_sac_config(recorded) == before
+  # A field this version no longer has: a clear error, not a TypeError deep inside.
+  with pytest.raises(ValueError, match="not SACConfig fields"):
+    checkpoint.recorded_sac_config({**recorded, "sac": {**recorded["sac"], "old_knob": 1}})
