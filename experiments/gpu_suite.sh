@@ -25,6 +25,8 @@
 #                  Cleanup x IMP-HRL and MAPLE (seed 0, LayerNorm critics, LONG_LIMIT s of
 #                  training, default 1300, then `impjax eval --episodes 100`); six processes
 #                  on one GPU. The call waits WAIT s (default 520) and tars a snapshot.
+#                  LONG_PIECE=suite-bg instead detaches `impjax reproduce --suite gpu --jobs 6
+#                  --suite-only ${SUITE_ONLY:-door}` (the GPU learning suite, six runs at once).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds the Wipe/Cleanup final params as long-params.tgz.
@@ -94,15 +96,25 @@ case $PIECE in
     wait
     touch $W/ALL_DONE
     exit 0 ;;
+  suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start
+    timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli reproduce --suite gpu --jobs 6 \
+      --suite-only "${SUITE_ONLY:-door}" --out $W/suite-gpu --no-progress >$W/suite-gpu.log 2>&1
+    touch $W/ALL_DONE
+    exit 0 ;;
   long-start)
-    setsid nohup bash experiments/gpu_suite.sh long-bg >$W/long-bg.out 2>&1 </dev/null &
+    setsid nohup bash experiments/gpu_suite.sh "${LONG_PIECE:-long-bg}" >$W/long-bg.out 2>&1 \
+      </dev/null &
     sleep "${WAIT:-520}"
     long_status ;;
   long-wait)
     for _ in $(seq "$(( ${WAIT:-540} / 10 ))"); do [ -f $W/ALL_DONE ] && break; sleep 10; done
     long_status
     if [ -f $W/ALL_DONE ]; then
-      tar -C $W -czf "$OUT/long-params.tgz" $(cd $W && ls -d wipe-*/params cleanup-*/params 2>/dev/null)
+      for d in $W/wipe-* $W/cleanup-* $W/suite-gpu/*; do  # each run's latest params, one tarball
+        [ -d "$d/params" ] || continue
+        s=$(ls "$d/params" | sort -n | tail -1)
+        tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"
+      done
     fi ;;
   learn-lift)
     A_ARGS="--tasks lift --methods imp-hrl --sac q_layer_norm=true" \
