@@ -107,6 +107,6 @@ def test_entropy_schedule_and_eval_cadence_are_in_env_steps(num_envs):
 def test_cpu_preset_and_auto():
   c = config.get_config("cpu")
   assert (c.updates_per_epoch, c.batch_size, c.prefill_env_steps) == (128, 256, 4096)
-  assert c.max_alpha == 2.0
+  assert c.q_layer_norm and c.max_alpha is None  # LayerNorm critics, no temperature cap
   # This test process runs JAX on the CPU.
   assert config.auto_preset() == "cpu" and config.get_config("auto") == c

@@ -46,11 +46,13 @@ def test_a_recorded_run_keeps_its_sac_settings_when_the_preset_changes(monkeypat
   )  # fmt: skip
   _, before = build_configs(run_cfg)
   recorded = {**run_cfg, "sac": dataclasses.asdict(before)}
-  new_cpu = sac_config.cpu().replace(q_layer_norm=True, max_alpha=None, batch_size=512)
+  new_cpu = sac_config.cpu().replace(
+    q_layer_norm=not before.q_layer_norm, max_alpha=3.0, batch_size=512
+  )
   monkeypatch.setitem(sac_config.PRESETS, "cpu", lambda: new_cpu)
-  assert build_configs(run_cfg)[1].q_layer_norm  # a new run takes today's preset
+  assert build_configs(run_cfg)[1] == new_cpu  # a new run takes today's preset
   _, resumed = build_configs(recorded)
-  assert resumed == before and not resumed.q_layer_norm and resumed.max_alpha == before.max_alpha
+  assert resumed == before and resumed.q_layer_norm == before.q_layer_norm != new_cpu.q_layer_norm
   assert checkpoint.recorded_sac_config(recorded) == before
   # A field this version no longer has: a clear error, not a TypeError deep inside.
   with pytest.raises(ValueError, match="not SACConfig fields"):

@@ -159,15 +159,19 @@ def cpu() -> SACConfig:
   """A few dozen envs on a small CPU (the README's main command, the CPU learning suite).
 
   One SGD step of 256 rows per four env steps (128 per epoch of 16 steps x 32 envs), a short
-  prefill, and the temperature cap that kept the CPU Door and Lift runs from collapsing after
-  success (docs/results.md: uncapped, a Lift run peaked at 91 % and fell to 6 % as alpha_s rose
-  from 1 to 3.9; 2.0 is above what exploration used).
+  prefill, and LayerNorm critics with no temperature cap. Measured against the earlier preset
+  (plain critics, `max_alpha=2`) on the same seeds (docs/results.md, "Item 2"): Door s0 kept
+  94-100 % over the 65k env steps after its first success where the capped run fell to 53 %,
+  and Lift s0 first passed 90 % at 75k env steps instead of 239k. Without the cap the discrete
+  temperature rises during the entropy phase (to 14-19: the near-uniform target needs alpha of
+  the size of the Q gaps) and falls back by itself after it (1.5-1.8); plain critics without
+  the cap had collapsed after success (session 3: a Lift run from 91 % to 6 %).
   """
   return fast().replace(
     updates_per_epoch=128,
     batch_size=256,
     prefill_env_steps=4096,
-    max_alpha=2.0,
+    q_layer_norm=True,
   )
 
 
