@@ -173,8 +173,8 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   """Markdown: one row per run (steps and wall-clock to 90 %, final success, force, f_comp)."""
   lines = [
     "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
-    "(100 episodes) | max force, successes (N) | f_comp |",
-    "|---|---:|---:|---:|---:|---:|---:|",
+    "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap |",
+    "|---|---:|---:|---:|---:|---:|---:|---|",
   ]
   for r in results:
     force = (
@@ -189,8 +189,25 @@ def summary_table(results: list[dict[str, Any]]) -> str:
       f"| {_fmt(r['seconds_to_90'], ' s', 'not reached')} | {_fmt(r['env_steps_trained'])} "
       f"| {100 * r['success_rate']:.0f} % | {force} "
       f"| {comp:.2f} |".replace("nan", "n/a")
+      + f" {r.get('sac_label', 'n/a')} |"
     )
   return "\n".join(lines) + "\n"
+
+
+def sac_label(run_dir: str) -> str:
+  """'LayerNorm, no cap' / 'plain, cap 2': the critics and temperature cap a run folder's
+  config.json recorded (the suite's records span a change of the `cpu` preset)."""
+  try:
+    with open(os.path.join(run_dir, "config.json")) as f:
+      sac = json.load(f).get("sac") or {}
+  except (OSError, ValueError):
+    return "n/a"
+  if "q_layer_norm" not in sac:
+    return "n/a"
+  cap = sac.get("max_alpha")
+  return f"{'LayerNorm' if sac['q_layer_norm'] else 'plain'}, " + (
+    "no cap" if cap is None else f"cap {cap:g}"
+  )
 
 
 def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]:
@@ -308,7 +325,7 @@ def write_summary(name: str, export: str) -> str:
     path = os.path.join(export, run.name, "eval.json")
     if os.path.exists(path):
       with open(path) as f:
-        rows.append(json.load(f))
+        rows.append({**json.load(f), "sac_label": sac_label(os.path.join(export, run.name))})
   table = summary_table(rows)
   with open(os.path.join(export, "summary.md"), "w") as f:
     f.write(table)

@@ -68,7 +68,13 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert sorted(os.listdir(exported)) == ["config.json", "eval.json", "metrics.jsonl", "params"]
   assert os.listdir(exported / "params") == ["7"]  # the final params, no checkpoints
   table = (tmp_path / "data" / "summary.md").read_text()
-  assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 |" in table
+  assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 | n/a |" in table
+  # The critics and cap each record was trained with (the `cpu` preset changed between them).
+  sac = {"q_layer_norm": False, "max_alpha": 2.0}
+  with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
+    json.dump({"sac": sac}, f)
+  assert suite.sac_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "plain, cap 2"
+  assert "| 0.90 | plain, cap 2 |" in suite.write_summary("cpu", str(tmp_path / "data"))
   # Another part of the suite exported later: the table keeps the earlier rows.
   assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
   table = (tmp_path / "data" / "summary.md").read_text()
