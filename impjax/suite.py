@@ -9,7 +9,9 @@ interrupted one resumes from its last checkpoint. ``--export DIR`` copies what a
 (config.json, metrics.jsonl, the final params/, eval.json; no checkpoints, no TensorBoard) to
 ``DIR/<task>-<method>-s<seed>/`` and writes ``DIR/summary.md``, the table of docs/results.md.
 
-``--suite gpu`` is the same for all four tasks at GPU sizes (the device issue).
+``--suite gpu`` is the same for all four tasks at GPU sizes (the device issue). Its Wipe and
+Cleanup budgets (3M env steps) take over an hour per run at the ~600 env steps/s a 128-env run
+keeps on an H100, longer than one 30-minute device lease: run them where a GPU can be held.
 
 ``--jobs N`` trains up to N runs at once, each in its own ``impjax reproduce --suite NAME
 --suite-only RUN`` process with its log in ``OUT/RUN.log``: at 128 envs one run leaves most of a
