@@ -71,6 +71,9 @@ def evaluate_run(
     "mean_episode_return": float(np.mean(out["episode_return"])),
     "mean_primitive_calls": float(np.mean(out["primitive_calls"])),
     "sample_sequences": [[names[i] for i in s] for s in seqs[:5]],
+    "sample_failed_sequences": [
+      [names[i] for i in s] for s in metrics.failed_sketches(out["primitive_sequence"], success)
+    ],
   }
   if "mean_stiffness" in out:
     result["mean_stiffness"] = [float(v) for v in np.mean(out["mean_stiffness"], axis=0)]
@@ -112,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
     print("  sample primitive sequences:")
   for s in r["sample_sequences"]:
     print("   ", format_sequence(s))
+  if r["sample_failed_sequences"]:
+    print("  failed episodes (whole, first 5):")
+  for s in r["sample_failed_sequences"]:
+    print("   ", format_sequence(s) or "(no call finished)")
   path = args.out or os.path.join(args.run_dir, "eval.json")
   with open(path, "w") as f:
     json.dump(r, f, indent=2)

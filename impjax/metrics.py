@@ -104,6 +104,14 @@ def success_sketches(
   return out
 
 
+def failed_sketches(primitive_sequence: Any, success: Any, limit: int = 5) -> list[list[int]]:
+  """The whole primitive sequences of the first `limit` failed episodes (-1 padding dropped):
+  what a policy does when it does not succeed (a plateau, a primitive it repeats)."""
+  rows = np.asarray(primitive_sequence)
+  failed = np.flatnonzero(np.asarray(success) <= 0.5)[:limit]
+  return [[int(p) for p in rows[i] if p >= 0] for i in failed]
+
+
 # --- Learning curves ----------------------------------------------------------------------------
 
 

@@ -163,3 +163,11 @@ def test_success_sketches_are_cut_at_the_first_success():
   assert metrics.compositionality(metrics.success_sketches(seq, success, calls), [0]) == 1.0
   # Without the counts (old results) whole episodes are scored.
   assert metrics.success_sketches(seq, success) == [[2, 1, 0, 0, 0], [2, 1]]
+
+
+def test_failed_sketches_are_whole_sequences_of_the_failed_episodes():
+  rows = np.array([[0, 1, -1, -1], [2, -1, -1, -1], [1, 1, 1, 1], [-1, -1, -1, -1], [3, 0, -1, -1]])
+  success = np.array([1.0, 0.0, 0.0, 0.0, 1.0])
+  assert metrics.failed_sketches(rows, success) == [[2], [1, 1, 1, 1], []]
+  assert metrics.failed_sketches(rows, success, limit=1) == [[2]]
+  assert metrics.failed_sketches(rows, np.ones(5)) == []
