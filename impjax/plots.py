@@ -43,6 +43,15 @@ def _plt():
   return plt
 
 
+def compact_count(value: float, _pos: object = None) -> str:
+  """Axis label of a large count: 250000 -> '250k', 3000000 -> '3M' (long tick labels of env
+  steps run into each other on narrow panels)."""
+  for scale, suffix in ((1e6, "M"), (1e3, "k")):
+    if abs(value) >= scale:
+      return f"{value / scale:g}{suffix}"
+  return f"{value:g}"
+
+
 def primitive_color(name: str, index: int = 0) -> str:
   return PRIMITIVE_COLORS.get(name, _FALLBACK[index % len(_FALLBACK)])
 
@@ -203,6 +212,7 @@ def learning_curves(
           )
     ax.set_title(task)
     ax.set_xlabel(xlabel)
+    ax.xaxis.set_major_formatter(compact_count)
     ax.set_ylim(-0.05, 1.05)
     ax.legend(frameon=False, fontsize=8)
   axes[0, 0].set_ylabel(ylabel)
