@@ -29,7 +29,7 @@
 #                  --suite-only ${SUITE_ONLY:-door}` (the GPU learning suite, six runs at once).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
-#                  done) adds the Wipe/Cleanup final params as long-params.tgz.
+#                  done) adds each run's latest params as RUN-params.tgz.
 #   scaling-N      N = 128 | 512 | 2048 | 8192: Lift IMP-HRL, massive preset, 3 seeds as
 #                  replicas, 6 min of training with --stop-at-success: wall-clock and env
 #                  steps to the paper's success, scaling.json (experiments/scaling.py);
@@ -113,7 +113,7 @@ case $PIECE in
     for _ in $(seq "$(( ${WAIT:-540} / 10 ))"); do [ -f $W/ALL_DONE ] && break; sleep 10; done
     long_status
     if [ -f $W/ALL_DONE ]; then
-      for d in $W/wipe-* $W/cleanup-* $W/suite-gpu/*; do  # each run's latest params, one tarball
+      for d in $W/wipe-* $W/cleanup-* $W/suite-gpu/*; do  # each run's latest params, a tarball each
         [ -d "$d/params" ] || continue
         s=$(ls "$d/params" | sort -n | tail -1)
         tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"

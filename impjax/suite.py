@@ -199,9 +199,10 @@ def summary_table(results: list[dict[str, Any]]) -> str:
 def sac_label(run_dir: str) -> str:
   """'LayerNorm, no cap' / 'plain, cap 2': the critics and temperature cap a run folder's
   config.json recorded (the suite's records span a change of the `cpu` preset)."""
+  from impjax import checkpoint
+
   try:
-    with open(os.path.join(run_dir, "config.json")) as f:
-      sac = json.load(f).get("sac") or {}
+    sac = checkpoint.read_config(run_dir).get("sac") or {}
   except (OSError, ValueError):
     return "n/a"
   if "q_layer_norm" not in sac:
@@ -220,8 +221,8 @@ def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]
 
 
 def _launch(argv: list[str], log_path: str, env: dict[str, str]) -> subprocess.Popen:
-  log = open(log_path, "a")  # noqa: SIM115 - the child owns it until it exits
-  return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env)
+  with open(log_path, "a") as log:  # the child keeps its own copy of the descriptor
+    return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env)
 
 
 def run_jobs(
@@ -238,12 +239,11 @@ def run_jobs(
   Each worker is `job_command(...)` with its output in ``out/<run>.log``; a run already
   finished is not started again (the workers skip it too).
   """
-  import jax
-
   launch = launch or _launch
+  # Not `jax.default_backend()`: starting JAX here would preallocate the GPU in this process,
+  # which only waits. The variable is read by GPU clients alone, so it is harmless on a CPU.
   env = dict(os.environ)
-  if jax.default_backend() != "cpu" and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in env:
-    env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{0.9 / jobs:.3f}"
+  env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / jobs:.3f}")
   os.makedirs(out, exist_ok=True)
   todo = [r for r in runs if not finished(os.path.join(out, r.name))]
   active: dict[str, Any] = {}
