@@ -27,6 +27,11 @@
 #                  on one GPU. The call waits WAIT s (default 520) and tars a snapshot.
 #                  LONG_PIECE=suite-bg instead detaches `impjax reproduce --suite gpu --jobs 6
 #                  --suite-only ${SUITE_ONLY:-door}` (the GPU learning suite, six runs at once).
+#                  LONG_PIECE=preset-bg: the `cpu` preset (32 envs per seed, the CPU suite's
+#                  settings) with many seeds as replicas: Door x IMP-HRL/MAPLE x (LayerNorm
+#                  critics, no cap: today's preset | plain critics, max_alpha=2: the old one),
+#                  8 seeds each, 150k env steps; Lift x IMP-HRL/MAPLE (today's preset), 6 seeds,
+#                  LONG_LIMIT s. Six reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -102,6 +107,24 @@ case $PIECE in
   suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start
     timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli reproduce --suite gpu --jobs 6 \
       --suite-only "${SUITE_ONLY:-door}" --out $W/suite-gpu --no-progress >$W/suite-gpu.log 2>&1
+    touch $W/ALL_DONE
+    exit 0 ;;
+  preset-bg)  # the detached job of LONG_PIECE=preset-bg long-start
+    pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
+      --force-episodes 100 --success-target 0.9 --no-progress)
+    old_preset=(--sac q_layer_norm=false --sac max_alpha=2.0)
+    for m in imp-hrl maple; do
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+        --tasks door --methods $m --seeds 8 --env-steps 150000 --out $W/door-$m-ln \
+        >$W/door-$m-ln.log 2>&1 &
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+        --tasks door --methods $m --seeds 8 --env-steps 150000 "${old_preset[@]}" \
+        --out $W/door-$m-old >$W/door-$m-old.log 2>&1 &
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
+        reproduce "${pc[@]}" --tasks lift --methods $m --seeds 6 --env-steps 1000000 \
+        --stop-at-success --time-limit $LONG_LIMIT --out $W/lift-$m-ln >$W/lift-$m-ln.log 2>&1 &
+    done
+    wait
     touch $W/ALL_DONE
     exit 0 ;;
   long-start)
