@@ -10,6 +10,7 @@ does the task. ``closed_loop(export_dir, episodes)`` is the entry point.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from typing import Any
 
@@ -23,36 +24,64 @@ from impjax.runtime import control as np_control
 ASSETS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "envs_mjx")
 
 
-def _inv(a: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-  return np.linalg.inv(a + eps * np.eye(a.shape[-1]))
+_EPS = 1e-6  # Tikhonov term of every inverse, as the JAX law's near-singular guard
+_REG3, _REG6, _REG7 = (_EPS * np.eye(n) for n in (3, 6, 7))
+
+
+@dataclasses.dataclass(frozen=True)
+class LawConstants:
+  """The export's controller constants, read from meta.json once (not at every substep)."""
+
+  nullspace_kp: float
+  home_qpos: np.ndarray
+  torque_limit: np.ndarray
+
+  @classmethod
+  def from_meta(cls, meta: dict[str, Any]) -> LawConstants:
+    return cls(
+      float(meta["controller"]["nullspace_kp"]),
+      np.asarray(meta["robot"]["home_qpos"], float),
+      np.asarray(meta["robot"]["torque_limit"], float),
+    )
 
 
 def orientation_error(target_rot: np.ndarray, rot: np.ndarray) -> np.ndarray:
-  return 0.5 * np.sum(np.cross(rot.T, target_rot.T), axis=0)
+  """``0.5 sum_i rot[:, i] x target_rot[:, i]``, written out (np.cross costs ~50 us a call)."""
+  r, t = rot, target_rot
+  return 0.5 * np.array(
+    [
+      np.dot(r[1], t[2]) - np.dot(r[2], t[1]),
+      np.dot(r[2], t[0]) - np.dot(r[0], t[2]),
+      np.dot(r[0], t[1]) - np.dot(r[1], t[0]),
+    ]
+  )
 
 
-def impedance_torque(s: dict[str, np.ndarray], cmd: Command, meta: dict[str, Any]) -> np.ndarray:
+def impedance_torque(s: dict[str, np.ndarray], cmd: Command, law: LawConstants) -> np.ndarray:
   """``operational_space_torque`` in numpy: ``tau = J^T Lambda (K e - D xdot) + bias +
-  nullspace posture``, with the runtime's per-axis K and D (mass-normalised)."""
-  jacp, jacr, mass = s["jacp"], s["jacr"], s["mass"]
-  m_inv = _inv(mass)
-  k6, d6 = cmd.stiffness_6d, cmd.damping_6d
-  force = k6[:3] * (cmd.setpoint_pos - s["pos"]) - d6[:3] * (jacp @ s["qvel"])
-  err_rot = orientation_error(cmd.setpoint_rot, s["rot"])
-  torque = k6[3:] * err_rot - d6[3:] * (jacr @ s["qvel"])
+  nullspace posture``, with the runtime's per-axis K and D (mass-normalised).
+
+  The same law as impjax/control/impedance.py, arranged for numpy's per-call cost (it runs 20
+  times per control step): the translational and rotational task-space inertias are the
+  diagonal blocks of ``J M^-1 J^T`` (one product, their two inverses in one call), and the
+  nullspace term ``(I - M^-1 J^T Lambda J)^T p`` is ``p - J^T Lambda J M^-1 p``.
+  """
+  jacp, jacr, mass, qvel = s["jacp"], s["jacr"], s["mass"], s["qvel"]
+  m_inv = np.linalg.inv(mass + _REG7)
   jac = np.concatenate([jacp, jacr])
-  lam = _inv(jac @ m_inv @ jac.T)
-  wrench = np.concatenate(
-    [_inv(jacp @ m_inv @ jacp.T) @ force, _inv(jacr @ m_inv @ jacr.T) @ torque]
-  )
-  kp = meta["controller"]["nullspace_kp"]
-  nullspace = np.eye(7) - m_inv @ jac.T @ lam @ jac
-  posture = mass @ (
-    kp * (np.asarray(meta["robot"]["home_qpos"]) - s["q"]) - 2 * np.sqrt(kp) * s["qvel"]
-  )
-  tau = jac.T @ wrench + s["bias"] + nullspace.T @ posture
-  limit = np.asarray(meta["robot"]["torque_limit"])
-  return np.clip(tau, -limit, limit)
+  jm = jac @ m_inv
+  a = jm @ jac.T
+  lam = np.linalg.inv(a + _REG6)
+  lam_pos, lam_rot = np.linalg.inv(np.stack([a[:3, :3], a[3:, 3:]]) + _REG3)
+  k6, d6 = cmd.stiffness_6d, cmd.damping_6d
+  vel = jac @ qvel
+  force = k6[:3] * (cmd.setpoint_pos - s["pos"]) - d6[:3] * vel[:3]
+  torque = k6[3:] * orientation_error(cmd.setpoint_rot, s["rot"]) - d6[3:] * vel[3:]
+  wrench = np.concatenate([lam_pos @ force, lam_rot @ torque])
+  kp = law.nullspace_kp
+  posture = mass @ (kp * (law.home_qpos - s["q"]) - 2 * np.sqrt(kp) * qvel)
+  tau = jac.T @ (wrench - lam @ (jm @ posture)) + s["bias"] + posture
+  return np.clip(tau, -law.torque_limit, law.torque_limit)
 
 
 class Scene:
@@ -80,6 +109,11 @@ class Scene:
     self.finger_act = np.array([i for i, n in enumerate(names) if n.startswith("finger")], int)
     self.finger_q = np.array([m.joint(f"finger_joint{i}").qposadr[0] for i in (1, 2)])
     self.tables = [m.geom("table_top").id, m.geom("table_body").id]
+    self.law = LawConstants.from_meta(meta)
+    # _sense's buffers and index, made once (it runs at every substep).
+    self._jacp, self._jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    self._full = np.zeros((m.nv, m.nv))
+    self._arm_block = np.ix_(self.arm_v, self.arm_v)
 
   # ---- reset ----------------------------------------------------------------------------------
   def reset(self) -> None:
@@ -165,14 +199,13 @@ class Scene:
   # ---- physics ------------------------------------------------------------------------------
   def _sense(self) -> dict[str, np.ndarray]:
     m, d = self.m, self.d
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    jacp, jacr, full = self._jacp, self._jacr, self._full
     mujoco.mj_jac(m, d, jacp, jacr, d.site_xpos[self.site], self.hand)
-    full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
-    return {
+    return {  # fancy indexing copies, so the buffers can be reused
       "jacp": jacp[:, self.arm_v],
       "jacr": jacr[:, self.arm_v],
-      "mass": full[np.ix_(self.arm_v, self.arm_v)],
+      "mass": full[self._arm_block],
       "bias": d.qfrc_bias[self.arm_v].copy(),
       "q": d.qpos[self.arm_q].copy(),
       "qvel": d.qvel[self.arm_v].copy(),
@@ -194,7 +227,7 @@ class Scene:
     for _ in range(n_sub):
       self.grip = float(np.clip(self.grip - cmd.gripper * rate, 0.0, panda.FINGER_OPEN))
       mujoco.mj_step1(m, d)
-      tau = impedance_torque(self._sense(), cmd, self.meta)
+      tau = impedance_torque(self._sense(), cmd, self.law)
       d.ctrl[self.arm_act] = tau
       d.ctrl[self.finger_act] = self.grip
       mujoco.mj_step2(m, d)

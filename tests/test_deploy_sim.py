@@ -48,3 +48,50 @@ def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, run):
   print(f"{run}: closed loop {100 * res['success_rate']:.0f} % vs MJX eval {100 * mjx_rate:.0f} %")
   assert np.isfinite(res["success_rate"])
   assert abs(res["success_rate"] - mjx_rate) <= 0.10 + 1e-9
+
+
+def test_numpy_impedance_law_matches_the_jax_law():
+  """deploy_sim's numpy law (rearranged for numpy's per-call cost) gives the torques of
+  impjax.control.impedance.operational_space_torque on random arm states: SPD inertias,
+  random Jacobians, setpoints off by up to 10 cm / 0.3 rad, per-axis stiffness."""
+  import jax.numpy as jnp
+
+  from impjax.control import impedance
+  from impjax.runtime import Command
+  from impjax.runtime import control as np_control
+
+  rng = np.random.default_rng(3)
+  law = deploy_sim.LawConstants(
+    nullspace_kp=10.0, home_qpos=rng.uniform(-1, 1, 7), torque_limit=np.full(7, 1e6)
+  )
+  for _ in range(5):
+    a = rng.normal(size=(7, 7))
+    mass = a @ a.T / 7 + 0.3 * np.eye(7)
+    jacp, jacr = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))
+    rot = np_control.yaw_rotation(rng.uniform(-np.pi, np.pi))
+    target_rot = np_control.yaw_rotation(rng.uniform(-0.3, 0.3)) @ rot
+    s = {
+      "jacp": jacp, "jacr": jacr, "mass": mass, "bias": rng.normal(size=7),
+      "q": rng.uniform(-1, 1, 7), "qvel": rng.normal(size=7),
+      "pos": rng.normal(size=3), "rot": rot,
+    }  # fmt: skip
+    k6 = rng.uniform(20, 300, 6)
+    cmd = Command(
+      setpoint_pos=s["pos"] + rng.uniform(-0.1, 0.1, 3), setpoint_yaw=0.0,
+      setpoint_rot=target_rot, stiffness=k6[[0, 1, 2, 5]], stiffness_6d=k6,
+      damping_6d=np_control.critical_damping(k6), gripper=0.0, finger_target=0.0,
+      primitive="reach", primitive_index=0, params=np.zeros(4), new_primitive=False,
+      primitive_done=False, episode_over=False, step=0, observation=np.zeros(1),
+    )  # fmt: skip
+    tau = deploy_sim.impedance_torque(s, cmd, law)
+    ref = impedance.operational_space_torque(
+      jacp=jnp.asarray(jacp), jacr=jnp.asarray(jacr), mass_matrix=jnp.asarray(mass),
+      bias=jnp.asarray(s["bias"]), q=jnp.asarray(s["q"]), qvel=jnp.asarray(s["qvel"]),
+      pos=jnp.asarray(s["pos"]), rot=jnp.asarray(rot), target_pos=jnp.asarray(cmd.setpoint_pos),
+      target_rot=jnp.asarray(target_rot), stiffness_pos=jnp.asarray(k6[:3]),
+      stiffness_rot=jnp.asarray(k6[3:]), damping_ratio=1.0, posture=jnp.asarray(law.home_qpos),
+      nullspace_kp=law.nullspace_kp, torque_limit=jnp.asarray(law.torque_limit), inverse="lapack",
+    )  # fmt: skip
+    ref = np.asarray(ref, float)
+    # float32 JAX against float64 numpy: agreement to a few 1e-5 of the torque's size.
+    np.testing.assert_allclose(tau, ref, rtol=0, atol=5e-5 * np.max(np.abs(ref)) + 1e-6)
