@@ -308,7 +308,7 @@ def run_suite(
         f"({time.time() - t0:.0f} s this session)",
         flush=True,
       )
-    results.append(result)
+    results.append({**result, "sac_label": sac_label(run_dir)})
     if export:
       export_run(run_dir, os.path.join(export, run.name))
       write_summary(name, export)

@@ -76,7 +76,14 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert suite.sac_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "plain, cap 2"
   assert "| 0.90 | plain, cap 2 |" in suite.write_summary("cpu", str(tmp_path / "data"))
   # Another part of the suite exported later: the table keeps the earlier rows.
+  capsys.readouterr()
   assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
+  # The table it prints labels the run folder's critics too ("{}": none recorded).
+  assert "| 0.90 | n/a |" in capsys.readouterr().out
+  with open(os.path.join(out, "lift-maple-s0", "config.json"), "w") as f:
+    json.dump({"sac": {"q_layer_norm": True, "max_alpha": None}}, f)
+  assert suite.run_suite("cpu", out, None, only="lift-maple-s0", progress=False) == 0
+  assert "| 0.90 | LayerNorm, no cap |" in capsys.readouterr().out
   table = (tmp_path / "data" / "summary.md").read_text()
   assert table.count("| door-imp-hrl-s") == 3 and "| lift-maple-s0 |" in table
   # The curves of every exported run, one panel per task.
