@@ -45,9 +45,11 @@ PIECE=${1:?piece}
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 # Installed once per machine: a later call must not rewrite /tmp/site under the detached runs.
-# WHEELS: the carried wheel folder (default .whl). The tracked tree (~40 MB with the learning
-# suite's records) plus all 32 MB of wheels is over the device's 64 MiB: carry .whl-min (20 MB:
-# no mujoco_studio, pyopengl, glfw; untested there yet) with WHEELS=.whl-min.
+# WHEELS: the carried wheel folder (default .whl): mujoco 4.0.1, mujoco-core, mujoco-mjx 3.17.0,
+# brax 0.14.2, tensorboardx, trimesh, ml-collections, jaxopt (18.5 MB; the image has jax, flax,
+# optax, orbax). The tracked tree (48.6 MB with the learning suites' records) plus those is at
+# the device's 64 MiB: carry .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx
+# wheel (`zip -d`, 12.0 MB), as WHEELS=.whl-min.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
     --target /tmp/site "${WHEELS:-.whl}"/*.whl >/dev/null 2>&1 || { echo "wheel install failed"; exit 3; }
