@@ -21,6 +21,7 @@ from impjax.primitives import PrimitiveConfig
 CUBE_HALF = 0.02
 LIFT_SUCCESS = 0.20
 LIFT_WEIGHT = 0.25  # shaping for height while grasped, below the success height
+REACH_KP_HEIGHT = 0.28  # reach keypoint above the table (m): its box clears the success height
 SUCCESS_VALUE = 2.75  # the reward on success before normalisation (shaped terms <= 1.5)
 
 
@@ -88,13 +89,15 @@ class LiftEnv(PandaPrimitiveEnv):
 
   def keypoints(self, data, info):
     cube = self.cube_pos(data)
-    # Reach keypoint above the table centre at the success height (MAPLE: +0.10 m for its
-    # 0.04 m criterion); grasp at the cube; push has none (always penalised).
-    reach_kp = jnp.array([0.0, 0.0, info["table_z"] + 0.20])
+    # Reach keypoint above the table centre, its whole box above the success height as
+    # MAPLE's (+0.10 m, box +-0.06, for its 0.04 m criterion): a grasped cube's centre must
+    # reach table + CUBE_HALF + 0.20 and a reach ends up to 2 cm short of its target, so the
+    # box is [+0.24, +0.32] (REACH_KP_HEIGHT +- 0.04); grasp at the cube; push has none.
+    reach_kp = jnp.array([0.0, 0.0, info["table_z"] + REACH_KP_HEIGHT])
     points = jnp.zeros((7, 1, 3))
     points = points.at[2, 0].set(reach_kp).at[1, 0].set(reach_kp).at[3, 0].set(cube)
     mask = jnp.zeros((7, 1), bool).at[1:4, 0].set(True)
-    tau = jnp.full((7, 3), 0.06).at[3].set(0.03).at[2].set(jnp.array([0.08, 0.08, 0.10]))
+    tau = jnp.full((7, 3), 0.06).at[3].set(0.03).at[2].set(jnp.array([0.08, 0.08, 0.04]))
     return points, mask, tau
 
 

@@ -61,7 +61,8 @@ def test_reach_hits_random_targets(lift):
   assert rate >= 0.95, f"reach hit rate {rate:.2f}"
 
 
-def test_scripted_grasp_then_reach_lifts_cube(lift):
+def _grasp_then_reach(lift, reach_z):
+  """A scripted grasp of the cube, then one reach straight up to ``reach_z(table_z)``."""
   env, reset, step = lift
   cfg = env.config.primitives
   state = reset(jax.random.split(jax.random.PRNGKey(7), N))
@@ -75,13 +76,32 @@ def test_scripted_grasp_then_reach_lifts_cube(lift):
   state = step(state, _action(env, "grasp", params, _k_norm(150.0, env)))
   assert np.all(np.asarray(state.info["prim"].prim_id) == GRASP)
   target = cube.copy()
-  target[:, 2] = 1.08
+  target[:, 2] = reach_z(np.asarray(state.info["table_z"]))
   state = step(state, _action(env, "reach", _norm(target, cfg.xyz_bounds), _k_norm(150.0, env)))
   lifted = np.asarray(state.data.xpos[:, env._cube_body, 2]) - np.asarray(state.info["table_z"])
-  success = np.asarray(state.metrics["success"])
+  assert np.all(np.asarray(state.metrics["unstable"]) == 0)
+  return np.asarray(state.metrics["success"]), lifted
+
+
+def test_scripted_grasp_then_reach_lifts_cube(lift):
+  success, lifted = _grasp_then_reach(lift, lambda table_z: np.full_like(table_z, 1.08))
   assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f}"
   assert np.mean(lifted >= 0.2 + 0.02) >= 0.9  # still up at the end, not only at one instant
-  assert np.all(np.asarray(state.metrics["unstable"]) == 0)
+
+
+def test_a_reach_anywhere_in_lifts_keypoint_box_succeeds(lift):
+  """Lift's reach keypoint box lies above the success height, as MAPLE's does for its own
+  criterion: a grasp, then one reach to the box's lowest point (no affordance penalty there),
+  lifts the cube to success. (At the earlier keypoint, table + 0.20 m with a +-0.10 m box, a
+  reach aimed at the keypoint itself ended short: a grasped cube's centre needs table + 0.22.)"""
+  from envs_mjx.lift import REACH_KP_HEIGHT
+
+  env, reset, _ = lift
+  first = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(7), N)))
+  _, _, tau = env.keypoints(first.data, first.info)
+  floor = REACH_KP_HEIGHT - float(tau[2, 2])  # the reach row's z half-width
+  success, _ = _grasp_then_reach(lift, lambda table_z: table_z + floor)
+  assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f} at table + {floor:.2f}"
 
 
 def test_compliant_push_into_table_gives_lower_force():
