@@ -89,7 +89,7 @@ def test_scripted_grasp_then_reach_lifts_cube(lift):
   assert np.mean(lifted >= 0.2 + 0.02) >= 0.9  # still up at the end, not only at one instant
 
 
-def test_a_reach_anywhere_in_lifts_keypoint_box_succeeds(lift):
+def test_a_reach_to_the_floor_of_lifts_keypoint_box_succeeds(lift):
   """Lift's reach keypoint box lies above the success height, as MAPLE's does for its own
   criterion: a grasp, then one reach to the box's lowest point (no affordance penalty there),
   lifts the cube to success. (At the earlier keypoint, table + 0.20 m with a +-0.10 m box, a

@@ -1,7 +1,8 @@
 """Lift: a scripted grasp, then one reach straight up to table + z, for several z.
 
-Run from the root of a checkout with keypoint.diff applied (it adds `_grasp_then_reach` to
-tests/test_primitives.py), with PYTHONPATH=. (output: reach_height_probe.txt).
+Run from the root of a checkout at or after the Lift keypoint commit, which added
+`_grasp_then_reach` to tests/test_primitives.py (before it: apply keypoint.diff), with
+PYTHONPATH=. (output: reach_height_probe.txt).
 """
 
 import sys
