@@ -94,12 +94,11 @@ def test_a_reach_to_the_floor_of_lifts_keypoint_box_succeeds(lift):
   criterion: a grasp, then one reach to the box's lowest point (no affordance penalty there),
   lifts the cube to success. (At the earlier keypoint, table + 0.20 m with a +-0.10 m box, a
   reach aimed at the keypoint itself ended short: a grasped cube's centre needs table + 0.22.)"""
-  from envs_mjx.lift import REACH_KP_HEIGHT
-
   env, reset, _ = lift
   first = jax.tree.map(lambda x: x[0], reset(jax.random.split(jax.random.PRNGKey(7), N)))
-  _, _, tau = env.keypoints(first.data, first.info)
-  floor = REACH_KP_HEIGHT - float(tau[2, 2])  # the reach row's z half-width
+  points, _, tau = env.keypoints(first.data, first.info)
+  # The reach row's keypoint minus its z half-width, above the table: what the env returns.
+  floor = float(points[2, 0, 2] - tau[2, 2] - first.info["table_z"])
   success, _ = _grasp_then_reach(lift, lambda table_z: table_z + floor)
   assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f} at table + {floor:.2f}"
 
