@@ -47,10 +47,11 @@ mkdir -p "$OUT"
 # Installed once per machine: a later call must not rewrite /tmp/site under the detached runs.
 # WHEELS: the carried wheel folder (default .whl): mujoco 4.0.1, mujoco-core, mujoco-mjx 3.17.0,
 # brax 0.14.2, tensorboardx, trimesh, ml-collections, jaxopt (18.5 MB; the image has jax, flax,
-# optax, orbax). The tracked tree (54.7 MB with the learning suites' records, 2026-12-17) plus
-# those is over the device's 64 MiB: carry .whl-min, the same with mujoco/mjx/test_data/ zipped
-# out of the mjx wheel (`zip -d`, 12.0 MB), as WHEELS=.whl-min: 66.6 of 67.1 MB, so one more
-# 2.8 MB suite record does not fit.
+# optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
+# .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
+# also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
+# The tree is 37.0 MB since the suite records keep only the policy (2026-12-18: 1.6 MB each,
+# was 2.9 MB with the critics), so ~48.7 of 67.1 MB go with a call.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
     --target /tmp/site "${WHEELS:-.whl}"/*.whl >/dev/null 2>&1 || { echo "wheel install failed"; exit 3; }

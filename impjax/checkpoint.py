@@ -6,7 +6,8 @@ Layout of a run folder::
   metrics.jsonl        one JSON object per epoch (and per eval)
   tb/                  TensorBoard event files
   checkpoints/<epoch>/ full training state (resume); the last ``KEEP`` are kept
-  params/<epoch>/      agent parameters only (eval, render)
+  params/<epoch>/      agent parameters only (eval, render); a committed record's holds the
+                       policy and temperatures alone (`save_policy_params`), no critics
 """
 
 from __future__ import annotations
@@ -144,10 +145,28 @@ def verify(path: str) -> None:
       raise CheckpointReadError(f"{path}: {name} is corrupted (checksum mismatch)")
 
 
-def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
-  """Restores the tree saved at ``step`` with the structure, shapes and dtypes of ``like``."""
+def restore_tree(
+  run_dir: str, kind: str, step: int, like: Any, optional: tuple[str, ...] = ()
+) -> Any:
+  """Restores the tree saved at ``step`` with the structure, shapes and dtypes of ``like``.
+
+  ``optional`` names top-level fields of the dataclass ``like`` that a checkpoint may lack
+  (a record saved by `save_policy_params` has no critics): those come back as None.
+  """
   path = os.path.abspath(os.path.join(run_dir, kind, str(step)))
   verify(path)
+  saved = _saved_top_level_keys(path) if optional else None
+  missing = [k for k in optional if saved is not None and k not in saved]
+  if missing:
+    kept = {
+      f.name: getattr(like, f.name) for f in dataclasses.fields(like) if f.name not in missing
+    }
+    restored = _restore(path, kept)
+    return like.replace(**restored, **dict.fromkeys(missing))
+  return _restore(path, like)
+
+
+def _restore(path: str, like: Any) -> Any:
   like = jax.device_get(like)
   target = jax.tree.map(ocp.utils.to_shape_dtype_struct, _fill_empty(like))
   try:
@@ -158,8 +177,34 @@ def restore_tree(run_dir: str, kind: str, step: int, like: Any) -> Any:
   return jax.tree.map(lambda r, x: r if np.size(x) else np.asarray(x), restored, like)
 
 
+def _saved_top_level_keys(path: str) -> set[str] | None:
+  """The top-level keys of the tree saved at ``path`` from orbax's metadata (no array is
+  read); None where it cannot be read, so that the restore itself reports the damage."""
+  try:
+    return set(ocp.StandardCheckpointer().metadata(path).item_metadata.tree)
+  except Exception:  # as in _restore: many error types for a damaged folder
+    return None
+
+
+def save_policy_params(run_dir: str, step: int, params: Any) -> str:
+  """``run_dir/params/step`` with the policy and the temperatures of ``params`` (an
+  `AgentParams`, or the tree a params/ checkpoint restores to without a target) and no critics.
+
+  Acting (eval, render, export, the deploy check) reads only these: 1.6 of a Door run's 2.9 MB.
+  The learning suite's committed records are saved this way; `load_params` reads both kinds.
+  """
+  get = params.get if isinstance(params, dict) else lambda k: getattr(params, k)
+  return save_tree(
+    run_dir, "params", step, {"policy": get("policy"), "log_alpha": get("log_alpha")}
+  )
+
+
 def restore_latest(
-  run_dir: str, kind: str, like: Any, on_skip: Callable[[int, Exception], None] | None = None
+  run_dir: str,
+  kind: str,
+  like: Any,
+  on_skip: Callable[[int, Exception], None] | None = None,
+  optional: tuple[str, ...] = (),
 ) -> tuple[int, Any]:
   """(step, tree) of the newest readable ``kind`` checkpoint; a damaged one is reported to
   ``on_skip(step, error)`` and the one before it tried. Raises `CheckpointReadError` if none
@@ -170,7 +215,7 @@ def restore_latest(
   errors = []
   for step in reversed(steps):
     try:
-      return step, restore_tree(run_dir, kind, step, like)
+      return step, restore_tree(run_dir, kind, step, like, optional)
     except CheckpointReadError as e:
       errors.append(f"{step}: {e}")
       if on_skip is not None:
@@ -249,7 +294,10 @@ def load_params(run_dir: str, kind: str = "params") -> RunParams:
   sac = recorded_sac_config(cfg)
   networks = sac_train.make_networks(env, sac)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
-  step, params = restore_latest(run_dir, kind, like, on_skip=warn_skipped)
+  # A record saved by save_policy_params has no critics: its q and target_q come back None.
+  step, params = restore_latest(
+    run_dir, kind, like, on_skip=warn_skipped, optional=("q", "target_q")
+  )
   return RunParams(env, networks, params, step, cfg)
 
 

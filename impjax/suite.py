@@ -149,7 +149,10 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
 
 
 def export_run(run_dir: str, dest: str) -> None:
-  """config.json, metrics.jsonl, the final params/<epoch>/ and eval.json into `dest`."""
+  """config.json, metrics.jsonl, the final params/<epoch>/ (policy and temperatures only: what
+  `impjax eval` reads, `checkpoint.save_policy_params`) and eval.json into `dest`."""
+  import orbax.checkpoint as ocp
+
   from impjax import checkpoint
 
   if os.path.exists(dest):
@@ -161,8 +164,9 @@ def export_run(run_dir: str, dest: str) -> None:
       shutil.copy2(src, dest)
   step = checkpoint.latest_step(run_dir, "params")
   if step is not None:
-    src = os.path.join(run_dir, "params", str(step))
-    shutil.copytree(src, os.path.join(dest, "params", str(step)))
+    src = os.path.abspath(os.path.join(run_dir, "params", str(step)))
+    checkpoint.verify(src)
+    checkpoint.save_policy_params(dest, step, ocp.StandardCheckpointer().restore(src))
 
 
 def _fmt(x: Any, unit: str = "", missing: str = "n/a") -> str:

@@ -22,6 +22,37 @@ def test_round_trip_with_empty_leaves_and_pruning(tmp_path):
   assert int(restored["n"]) == 3
 
 
+def test_policy_only_params_restore_without_critics(tmp_path):
+  """A record saved by save_policy_params (no critics) restores into the full AgentParams
+  structure with q and target_q None and the policy and temperatures as saved; a full
+  params/ checkpoint restores as before."""
+  from impjax.agents.train import AgentParams
+
+  rng = np.random.default_rng(0)
+  full = AgentParams(
+    policy={"w": rng.normal(size=(3, 4)).astype(np.float32)},
+    q={"w": rng.normal(size=(4, 2)).astype(np.float32)},
+    target_q={"w": rng.normal(size=(4, 2)).astype(np.float32)},
+    log_alpha={"s": np.float32(-1.5), "p": np.float32(0.25)},
+  )
+  checkpoint.save_tree(str(tmp_path / "full"), "params", 5, full)
+  checkpoint.save_policy_params(str(tmp_path / "slim"), 5, full)
+  optional = ("q", "target_q")
+  got = checkpoint.restore_tree(str(tmp_path / "full"), "params", 5, full, optional)
+  np.testing.assert_array_equal(got.q["w"], full.q["w"])
+  slim = checkpoint.restore_tree(str(tmp_path / "slim"), "params", 5, full, optional)
+  assert slim.q is None and slim.target_q is None
+  np.testing.assert_array_equal(slim.policy["w"], full.policy["w"])
+  assert float(slim.log_alpha["p"]) == 0.25 and float(slim.log_alpha["s"]) == -1.5
+  # Smaller on disk than the full one; without `optional` a slim record is an error, not None.
+  size = lambda d: sum(f.stat().st_size for f in (tmp_path / d).rglob("*") if f.is_file())  # noqa: E731
+  assert size("slim") < size("full")
+  import pytest
+
+  with pytest.raises(checkpoint.CheckpointReadError):
+    checkpoint.restore_tree(str(tmp_path / "slim"), "params", 5, full)
+
+
 def test_missing_run_folder_is_explained(tmp_path):
   import pytest
 

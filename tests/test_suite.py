@@ -9,9 +9,13 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 
-from impjax import suite
+from impjax import checkpoint, suite
+
+AGENT_FIELDS = ("policy", "q", "target_q", "log_alpha")
 
 
 def test_cpu_suite_is_lift_and_door_both_methods_three_seeds():
@@ -37,8 +41,8 @@ def test_time_to_target_reads_the_first_curve_eval_at_90():
 def _fake_train(calls):
   def train_and_evaluate(run, run_dir, progress=True):
     calls.append(run.name)
-    os.makedirs(os.path.join(run_dir, "params", "7"), exist_ok=True)
-    open(os.path.join(run_dir, "params", "7", "x"), "w").close()
+    params = {k: {"w": np.full((2, 2), i, np.float32)} for i, k in enumerate(AGENT_FIELDS)}
+    checkpoint.save_tree(run_dir, "params", 7, params)
     os.makedirs(os.path.join(run_dir, "checkpoints", "7"), exist_ok=True)
     open(os.path.join(run_dir, "config.json"), "w").write("{}\n")
     rows = [{"training/env_steps": 10_000 * i, "eval/episode_success": 0.3 * i} for i in (1, 3)]
@@ -67,6 +71,10 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   exported = tmp_path / "data" / "door-imp-hrl-s1"
   assert sorted(os.listdir(exported)) == ["config.json", "eval.json", "metrics.jsonl", "params"]
   assert os.listdir(exported / "params") == ["7"]  # the final params, no checkpoints
+  # ... holding the policy and temperatures as trained, without the critics.
+  saved = ocp.StandardCheckpointer().restore(str(exported / "params" / "7"))
+  assert sorted(saved) == ["log_alpha", "policy"]
+  np.testing.assert_array_equal(saved["log_alpha"]["w"], np.full((2, 2), 3, np.float32))
   table = (tmp_path / "data" / "summary.md").read_text()
   assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 | n/a |" in table
   # The critics and cap each record was trained with (the `cpu` preset changed between them).
