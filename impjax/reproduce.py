@@ -922,6 +922,10 @@ class _Report:
     self.paths[name] = os.path.join(self.out, name)
     return self.paths[name]
 
+  def per_task(self, fn: Callable[[str, str], Any]) -> dict[str, dict[str, Any]]:
+    """``{task: {method: fn(task, method)}}`` over the (task, method) pairs with results."""
+    return {t: {m: fn(t, m) for m in self.methods if (t, m) in self.res} for t in self.tasks}
+
 
 def write_report(
   results: Sequence[dict[str, Any]],
@@ -1003,13 +1007,9 @@ def _report_forces(rp: _Report) -> tuple[dict, dict]:
   """Max interaction force: mean ± std over successful episodes (all seeds)."""
   from impjax import plots
 
-  tasks, methods, summaries, path = rp.tasks, rp.methods, rp.summaries, rp.path
-  f_mean = {
-    t: {m: summaries[(t, m)]["force_mean"] for m in methods if (t, m) in summaries} for t in tasks
-  }
-  f_std = {
-    t: {m: summaries[(t, m)]["force_std"] for m in methods if (t, m) in summaries} for t in tasks
-  }
+  summaries, path = rp.summaries, rp.path
+  f_mean = rp.per_task(lambda t, m: summaries[(t, m)]["force_mean"])
+  f_std = rp.per_task(lambda t, m: summaries[(t, m)]["force_std"])
   plots.grouped_bars(
     f_mean,
     f_std,
@@ -1019,20 +1019,15 @@ def _report_forces(rp: _Report) -> tuple[dict, dict]:
   )
   _dump(
     path("max_force.json"),
-    {
-      t: {
-        m: {
-          "mean": summaries[(t, m)]["force_mean"],
-          "std": summaries[(t, m)]["force_std"],
-          "successful_episodes": summaries[(t, m)]["force_count"],
-          "episodes_per_seed": summaries[(t, m)]["force_episodes"],
-          "mean_stiffness": summaries[(t, m)]["mean_stiffness"],
-        }
-        for m in methods
-        if (t, m) in summaries
+    rp.per_task(
+      lambda t, m: {
+        "mean": summaries[(t, m)]["force_mean"],
+        "std": summaries[(t, m)]["force_std"],
+        "successful_episodes": summaries[(t, m)]["force_count"],
+        "episodes_per_seed": summaries[(t, m)]["force_episodes"],
+        "mean_stiffness": summaries[(t, m)]["mean_stiffness"],
       }
-      for t in tasks
-    },
+    ),
   )
   return f_mean, f_std
 
@@ -1041,14 +1036,7 @@ def _report_compositionality(rp: _Report) -> None:
   """Compositionality + 5 sample sequences per (task, method)."""
   from impjax import plots
 
-  tasks, methods, summaries, res, keys, path = (
-    rp.tasks,
-    rp.methods,
-    rp.summaries,
-    rp.res,
-    rp.keys,
-    rp.path,
-  )
+  summaries, res, keys, path = rp.summaries, rp.res, rp.keys, rp.path
   names = list(dict.fromkeys(n for k in keys for n in res[k]["primitive_names"]))
   plots.sequence_rows(
     {f"{t} / {m}": res[(t, m)]["samples"] for t, m in keys},
@@ -1058,20 +1046,15 @@ def _report_compositionality(rp: _Report) -> None:
   )
   _dump(
     path("compositionality.json"),
-    {
-      t: {
-        m: {
-          "mean": summaries[(t, m)]["compositionality_mean"],
-          "std": summaries[(t, m)]["compositionality_std"],
-          "per_seed": summaries[(t, m)]["compositionality_per_seed"],
-          "runs_per_seed": [len(s) for s in res[(t, m)]["sequences"]],
-          "samples": res[(t, m)]["samples"],
-        }
-        for m in methods
-        if (t, m) in res
+    rp.per_task(
+      lambda t, m: {
+        "mean": summaries[(t, m)]["compositionality_mean"],
+        "std": summaries[(t, m)]["compositionality_std"],
+        "per_seed": summaries[(t, m)]["compositionality_per_seed"],
+        "runs_per_seed": [len(s) for s in res[(t, m)]["sequences"]],
+        "samples": res[(t, m)]["samples"],
       }
-      for t in tasks
-    },
+    ),
   )
 
 
@@ -1079,14 +1062,7 @@ def _report_curves(rp: _Report) -> None:
   """Learning curves with the convergence point, and the same evals' success rate."""
   from impjax import plots
 
-  tasks, methods, summaries, res, keys, path = (
-    rp.tasks,
-    rp.methods,
-    rp.summaries,
-    rp.res,
-    rp.keys,
-    rp.path,
-  )
+  summaries, res, keys, path = rp.summaries, rp.res, rp.keys, rp.path
   panels: dict[str, dict[str, dict]] = {}
   success_panels: dict[str, dict[str, dict]] = {}
   for t, m in keys:
@@ -1115,10 +1091,7 @@ def _report_curves(rp: _Report) -> None:
     plots.learning_curves(
       success_panels, path=path("success_curves.png"), ylabel="eval success rate"
     )
-  _dump(
-    path("learning_curves.json"),
-    {t: {m: summaries[(t, m)]["learning"] for m in methods if (t, m) in res} for t in tasks},
-  )
+  _dump(path("learning_curves.json"), rp.per_task(lambda t, m: summaries[(t, m)]["learning"]))
 
 
 def _report_stiffness(rp: _Report) -> None:
