@@ -10,7 +10,7 @@ Per task and batch size, on the current JAX device:
   ``env.mj_model``, the CPU baseline;
 - ``mjx-controlled`` and ``c`` (``--backend c``): the impedance-controlled physics alone (no
   primitive logic), in MJX and in MuJoCo C through jitted host callbacks
-  (:mod:`impjax.backend_c`), same controller function: does the C backend pay?
+  (:mod:`envs_mjx.backend_c`), same controller function: does the C backend pay?
 - ``c-env`` (``--backend c``): the whole env's control steps/s with ``backend='c'`` (physics in
   MuJoCo C, primitive logic, reward and observation as ``mjx``), same actions as ``mjx``.
 Raw physics runs from the envs' reset states under a constant gravity-compensation torque, so
@@ -87,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     default="mjx",
     help="'mjx': time the env (default); 'c': also time the impedance-controlled physics "
     "alone, in MJX (row 'mjx-controlled') and in MuJoCo C through jitted host callbacks "
-    "(impjax.backend_c, row 'c'), and the env's control_step with backend='c' (row 'c-env'), "
+    "(envs_mjx.backend_c, row 'c'), and the env's control_step with backend='c' (row 'c-env'), "
     "to see whether the C backend pays",
   )
   parser.add_argument("--no-primitive", action="store_true", help="skip primitive calls/s")
@@ -496,7 +496,7 @@ def bench_controlled(env, states, n: int, args, backend: str) -> dict[str, Any]:
   """Physics under the impedance controller only (no primitive logic, reward, observation).
 
   ``backend='mjx'``: ``step_with_controller`` with ``env.arm_torque``; ``'c'``: MuJoCo C via
-  :class:`impjax.backend_c.CPhysics`, the same torque function on C readouts.
+  :class:`envs_mjx.backend_c.CPhysics`, the same torque function on C readouts.
   """
   import jax
   import jax.numpy as jnp
@@ -524,7 +524,7 @@ def bench_controlled(env, states, n: int, args, backend: str) -> dict[str, Any]:
 
     x0 = states.data
   else:
-    from impjax import backend_c
+    from envs_mjx import backend_c
 
     cp = backend_c.CPhysics(env)
     x0 = jnp.asarray(
@@ -847,7 +847,7 @@ def print_table(rows: Sequence[dict[str, Any]], file=sys.stdout) -> None:
   if controlled:
     print(
       "MJX-ctl, C-cb: impedance-controlled physics only (no primitive logic), in MJX and in "
-      "MuJoCo C through jitted host callbacks (impjax.backend_c); C-env: the env's control_step "
+      "MuJoCo C through jitted host callbacks (envs_mjx.backend_c); C-env: the env's control_step "
       "with backend='c' (C-env/MJX: vs MJX ctrl/s)",
       file=file,
     )

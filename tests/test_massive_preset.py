@@ -3,7 +3,8 @@
 import jax
 import numpy as np
 
-from impjax.agents import config, toy_env, train
+from envs_mjx import toy as toy_env
+from impjax.agents import config, train
 
 
 def test_massive_preset_loads_with_the_anchor_recipe():

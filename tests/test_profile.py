@@ -7,7 +7,8 @@ import jax
 import numpy as np
 import pytest
 
-from impjax.agents import config, profile, toy_env, train
+from envs_mjx import toy as toy_env
+from impjax.agents import config, profile, train
 
 ENV = toy_env.ToyPrimitiveEnv()
 CFG = config.get_config(

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from envs_mjx import toy as toy_env
+from envs_mjx import wrappers
 from impjax import sweep
 from impjax.agents import acting, config, train
 
@@ -98,7 +99,7 @@ def test_sweep_writes_table_json_heatmaps(swept):
 def test_auto_reset_keeps_persistent_info():
   env = toy_env.ToyPrimitiveEnv(horizon=2)
   r = acting.init_rollout(env, jax.random.split(jax.random.PRNGKey(0), 3))
-  r = r.replace(env_state=acting.set_info(r.env_state, {"beta": 2.0, "gamma": 0.25}))
+  r = r.replace(env_state=wrappers.set_info(r.env_state, {"beta": 2.0, "gamma": 0.25}))
 
   def policy(params, obs, key):
     return jax.numpy.tile(jax.numpy.array([0.0, 0.0, 1.0, 0.5, 0.0]), (obs.shape[0], 1))

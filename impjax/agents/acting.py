@@ -6,8 +6,8 @@ takes its next decision at once instead of idling while others finish theirs. A 
 whose primitive finished and whose transition is valid; the caller inserts it masked.
 
 The batch itself (vmapped, auto-reset, persistent info such as the adaptive gains) is the env
-layer's `envs_mjx.wrappers.AutoReset`; `batched`, `set_info` and `persistent_keys` are its
-helpers, re-exported here.
+layer's `envs_mjx.wrappers.AutoReset` (with its helpers `batched`, `set_info`,
+`persistent_keys`).
 """
 
 from __future__ import annotations
@@ -22,11 +22,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs_mjx import wrappers
-from envs_mjx.wrappers import batched, persistent_keys, set_info
+from envs_mjx.wrappers import batched, set_info
 from impjax.agents import networks as networks_lib
 from impjax.agents.types import PrimitiveEnv, Transition
 
-__all__ = ["batched", "persistent_keys", "set_info"]  # the env wrappers' names, re-exported
 _select = wrappers.select
 
 Params = Any

@@ -62,6 +62,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from envs_mjx import wrappers
 from impjax.agents import acting, replay
 from impjax.agents import losses as losses_lib
 from impjax.agents import networks as networks_lib
@@ -520,7 +521,7 @@ def _make_programs(
     key_learner, key_env, key_next = jax.random.split(key, 3)
     env_keys = jax.random.split(device_key(key_env), plan.local_envs)
     rollout = acting.init_rollout(env, env_keys)
-    rollout = rollout.replace(env_state=acting.set_info(rollout.env_state, info))
+    rollout = rollout.replace(env_state=wrappers.set_info(rollout.env_state, info))
     return TrainingState(
       learner=init_learner(networks, config, key_learner, restore_params),
       replay=replay.init(plan.local_capacity, row_size),
