@@ -169,6 +169,9 @@ class PandaPrimitiveEnv:
   # Per-env settings in ``info`` (the adaptive gains, reset from the config): trainers may set
   # them after reset (e.g. a beta/gamma sweep) and their auto-resets keep them.
   persistent_info_keys: tuple[str, ...] = ("beta", "gamma")
+  # Whether the reward reads info["prim_sampled_force"] (the force sampled once per control
+  # step): only Wipe's does, so the other tasks skip that contact-force pass.
+  reward_uses_sampled_force: bool = False
   # mjx.Model fields that ``randomized_model`` changes per env: the "c" backend writes them
   # into its C model before each env's step (tasks that randomise more fields extend this).
   randomized_model_fields: tuple[str, ...] = ("geom_pos", "geom_friction")
@@ -569,8 +572,9 @@ class PandaPrimitiveEnv:
     info["prim_max_force"] = jnp.maximum(info["prim_max_force"], fmax)
     # Rewards see the force once per control step (MAPLE's sensor, sampled on the policy
     # step); the max_contact_force metric keeps the substep maximum.
-    sampled = jnp.where(stable, self.interaction_force(new_data), 0.0)
-    info["prim_sampled_force"] = jnp.maximum(info["prim_sampled_force"], sampled)
+    if self.reward_uses_sampled_force:
+      sampled = jnp.where(stable, self.interaction_force(new_data), 0.0)
+      info["prim_sampled_force"] = jnp.maximum(info["prim_sampled_force"], sampled)
     return new_data, fmax, ctrls, stable
 
   def _adapt_stiffness(self, new_data: mjx.Data, info: dict) -> None:

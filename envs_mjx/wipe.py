@@ -94,6 +94,7 @@ class WipeEnv(PandaPrimitiveEnv):
   xml_name = "wipe.xml"
   force_geom_names = ("table_top",)
   robot_geom_names = ("wipe_tool",)
+  reward_uses_sampled_force = True  # the force term of the reward (MAPLE's sensor)
 
   def _post_init(self) -> None:
     # The footprint: the square pad's inscribed disc (yaw-free, and exact to sweep).

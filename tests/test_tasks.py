@@ -243,7 +243,15 @@ def wipe_probe():
 
   first = S.SCRIPTS["wipe"](env)[0]
   script = [first] + [S.Call("push", stroke(j), stiff) for j in range(3)]
-  return h.rollout(S.ScriptPolicy(env, script))
+  return h.rollout(S.ScriptPolicy(env, script), on_step=_record_force_peaks)
+
+
+WIPE_FORCE_PEAKS = {"sampled": 0.0, "substep": 0.0}  # per env, over wipe_probe's rollout
+
+
+def _record_force_peaks(states):
+  for key, name in (("sampled", "prim_sampled_force"), ("substep", "prim_max_force")):
+    WIPE_FORCE_PEAKS[key] = np.maximum(WIPE_FORCE_PEAKS[key], S._np(states.info[name]))
 
 
 def test_wipe_markers_disappear_only_under_contact():
@@ -257,6 +265,19 @@ def test_wipe_markers_disappear_only_under_contact():
   assert np.all(alive[g["stiff"]] < wipe_task.NUM_MARKERS - 20)
   # The scripted solution wipes (under contact) everything in most envs.
   assert np.mean(S._np(harness("wipe").scripted.info["alive"]).sum(-1) == 0) >= 0.6
+
+
+def test_wipe_samples_the_force_once_per_control_step_and_other_tasks_do_not():
+  """Wipe's per-control-step force sample (its reward's force term) is the end state's force:
+  nonzero under pressed strokes, never above the substep maximum. Door's reward does not read
+  it, so it is not computed there (stays 0) while the substep maximum is."""
+  wipe_probe()
+  sampled, substep = WIPE_FORCE_PEAKS["sampled"], WIPE_FORCE_PEAKS["substep"]
+  stiff = WIPE_GROUPS["stiff"]
+  assert np.all(sampled[stiff] > 0) and np.all(sampled <= substep + 1e-4)
+  door, _ = harness("door").random
+  assert np.all(S._np(door.info["prim_sampled_force"]) == 0.0)
+  assert np.any(S._np(door.info["prim_max_force"]) > 0)
 
 
 def test_wipe_lower_kz_gives_lower_force():
