@@ -11,9 +11,10 @@ import pytest
 from impjax import cli, deploy_sim, export
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# Trained runs committed by the learning suite (config.json, final params/, eval.json: `impjax
-# eval` in MJX on 100 episodes), so the closed-loop check runs everywhere, CI included.
-SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite")
+# Trained runs committed by the learning suite of today's `cpu` preset (config.json, the final
+# policy params/, eval.json: `impjax eval` in MJX on 100 episodes), so the closed-loop check runs
+# everywhere, CI included.
+SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-ln")
 
 
 def test_closed_loop_lift_runs(tmp_path):
