@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -159,6 +159,24 @@ def reaches_target(value: float, target: float) -> bool:
   """``value >= target`` for success fractions, with a small tolerance for float rounding of
   fractions like 17/20; NaN never reaches."""
   return bool(np.isfinite(value) and value >= target - 1e-9)
+
+
+def success_stop(target: float | None, patience: int = 1) -> Callable[[Mapping], bool] | None:
+  """The early-stop rule asked after each curve eval: True once ``patience`` evals in a row
+  reach ``target`` (None: never stop). The first eval of a few dozen episodes to reach a target
+  is a lucky draw more often than not: Lift IMP-HRL s1's 97 % curve eval (32 episodes) scored
+  86 % on 100 fresh ones (docs/results.md, session 12); a second eval in a row cuts that chance."""
+  if target is None:
+    return None
+  if patience < 1:
+    raise ValueError(f"stop patience must be at least 1 (got {patience})")
+  streak = [0]
+
+  def stop(metrics: Mapping) -> bool:
+    streak[0] = streak[0] + 1 if reaches_target(metrics["eval/episode_success"], target) else 0
+    return streak[0] >= patience
+
+  return stop
 
 
 def first_reaching(

@@ -51,6 +51,9 @@ class SuiteRun:
   preset: str
   sac_overrides: dict[str, Any]
   stop_at_success: float = 0.95  # stop training at this curve-eval success (32 episodes)
+  # ... reached by this many curve evals in a row. 1 for every record so far; with 1, Lift runs
+  # ended at 86-90 % on 100 fresh episodes after curve evals of 97 % (session 12).
+  stop_patience: int = 1
 
   @property
   def name(self) -> str:
@@ -125,7 +128,12 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
   )
   if not done_training:
     code = train_run.train_run(
-      cfg, run_dir, resume=resume, progress=progress, stop_at_success=run.stop_at_success
+      cfg,
+      run_dir,
+      resume=resume,
+      progress=progress,
+      stop_at_success=run.stop_at_success,
+      stop_patience=run.stop_patience,
     )
     if code != 0:
       raise RuntimeError(f"training {run.name} stopped with exit code {code}")

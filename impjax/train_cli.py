@@ -92,6 +92,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f"(default {DEFAULTS['stop_at_success']})",
   )
   p.add_argument(
+    "--stop-patience",
+    type=int,
+    default=1,
+    metavar="N",
+    help="stop only once N curve evals in a row reach --stop-at-success (default 1)",
+  )
+  p.add_argument(
     "--no-stop-at-success",
     dest="stop_at_success",
     action="store_const",
@@ -137,6 +144,7 @@ RUN_CHECKS: dict[str, v.Kind] = {
   "beta": v.NON_NEGATIVE,
   "gamma": v.NON_NEGATIVE,
   "stop_at_success": v.PROBABILITY,
+  "stop_patience": v.POSITIVE_INT,
   # 0 is valid: stop after the first epoch (startup benchmarks use it).
   "time_limit": v.NON_NEGATIVE,
 }
@@ -238,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
       resume=args.resume,
       progress=not args.no_progress,
       stop_at_success=args.stop_at_success,
+      stop_patience=args.stop_patience,
       time_limit_s=args.time_limit,
       profile_dir=getattr(args, "profile", None),
       profile_trace_epochs=getattr(args, "profile_trace_epochs", 2),

@@ -84,6 +84,7 @@ def train_run(
   resume: bool,
   progress: bool,
   stop_at_success: float | None = None,
+  stop_patience: int = 1,
   time_limit_s: float | None = None,
   profile_dir: str | None = None,
   profile_trace_epochs: int = 2,
@@ -98,7 +99,7 @@ def train_run(
   from impjax import checkpoint
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
-  from impjax.metrics import reaches_target
+  from impjax.metrics import success_stop
   from impjax.startup import StartupTimer
 
   # The process's start counts for its first run only (the suite trains several in one process).
@@ -146,11 +147,7 @@ def train_run(
       status_fn=hooks.status_fn,
       profile_dir=profile_dir,
       profile_trace_epochs=profile_trace_epochs,
-      stop_fn=(
-        (lambda m: reaches_target(m["eval/episode_success"], stop_at_success))
-        if stop_at_success is not None
-        else None
-      ),
+      stop_fn=success_stop(stop_at_success, stop_patience),
     )
   except (
     checkpoint.CheckpointReadError,

@@ -171,3 +171,14 @@ def test_failed_sketches_are_whole_sequences_of_the_failed_episodes():
   assert metrics.failed_sketches(rows, success) == [[2], [1, 1, 1, 1], []]
   assert metrics.failed_sketches(rows, success, limit=1) == [[2]]
   assert metrics.failed_sketches(rows, np.ones(5)) == []
+
+
+def test_success_stop_wants_patience_evals_in_a_row():
+  evals = [0.97, 0.78, 0.97, 0.96, 0.5]  # Lift IMP-HRL s1's pattern: a lucky eval, then a dip
+  once = metrics.success_stop(0.95)
+  assert [once({"eval/episode_success": x}) for x in evals[:1]] == [True]
+  twice = metrics.success_stop(0.95, patience=2)
+  assert [twice({"eval/episode_success": x}) for x in evals] == [False, False, False, True, False]
+  assert metrics.success_stop(None) is None
+  with pytest.raises(ValueError, match="at least 1"):
+    metrics.success_stop(0.9, patience=0)
