@@ -164,8 +164,9 @@ def reaches_target(value: float, target: float) -> bool:
 def success_stop(target: float | None, patience: int = 1) -> Callable[[Mapping], bool] | None:
   """The early-stop rule asked after each curve eval: True once ``patience`` evals in a row
   reach ``target`` (None: never stop). The first eval of a few dozen episodes to reach a target
-  is a lucky draw more often than not: Lift IMP-HRL s1's 97 % curve eval (32 episodes) scored
-  86 % on 100 fresh ones (docs/results.md, session 12); a second eval in a row cuts that chance."""
+  is often a lucky draw: Lift IMP-HRL s1's 97 % curve eval (32 episodes) scored 86 % on 100
+  fresh ones (docs/results.md, session 12). A second eval in a row lowers that chance, but was
+  not enough there (two 97 % evals, then 84 % on 100 episodes): more episodes per eval are."""
   if target is None:
     return None
   if patience < 1:
