@@ -186,17 +186,13 @@ def _saved_top_level_keys(path: str) -> set[str] | None:
     return None
 
 
-def save_policy_params(run_dir: str, step: int, params: Any) -> str:
-  """``run_dir/params/step`` with the policy and the temperatures of ``params`` (an
-  `AgentParams`, or the tree a params/ checkpoint restores to without a target) and no critics.
+def save_policy_params(run_dir: str, step: int, policy: Any, log_alpha: Any) -> str:
+  """``run_dir/params/step`` with a policy and its temperatures, no critics.
 
   Acting (eval, render, export, the deploy check) reads only these: 1.6 of a Door run's 2.9 MB.
   The learning suite's committed records are saved this way; `load_params` reads both kinds.
   """
-  get = params.get if isinstance(params, dict) else lambda k: getattr(params, k)
-  return save_tree(
-    run_dir, "params", step, {"policy": get("policy"), "log_alpha": get("log_alpha")}
-  )
+  return save_tree(run_dir, "params", step, {"policy": policy, "log_alpha": log_alpha})
 
 
 def restore_latest(

@@ -174,7 +174,8 @@ def export_run(run_dir: str, dest: str) -> None:
   if step is not None:
     src = os.path.abspath(os.path.join(run_dir, "params", str(step)))
     checkpoint.verify(src)
-    checkpoint.save_policy_params(dest, step, ocp.StandardCheckpointer().restore(src))
+    saved = ocp.StandardCheckpointer().restore(src)  # no target: the tree as it was saved
+    checkpoint.save_policy_params(dest, step, saved["policy"], saved["log_alpha"])
 
 
 def _fmt(x: Any, unit: str = "", missing: str = "n/a") -> str:

@@ -36,7 +36,7 @@ def test_policy_only_params_restore_without_critics(tmp_path):
     log_alpha={"s": np.float32(-1.5), "p": np.float32(0.25)},
   )
   checkpoint.save_tree(str(tmp_path / "full"), "params", 5, full)
-  checkpoint.save_policy_params(str(tmp_path / "slim"), 5, full)
+  checkpoint.save_policy_params(str(tmp_path / "slim"), 5, full.policy, full.log_alpha)
   optional = ("q", "target_q")
   got = checkpoint.restore_tree(str(tmp_path / "full"), "params", 5, full, optional)
   np.testing.assert_array_equal(got.q["w"], full.q["w"])
