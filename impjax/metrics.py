@@ -161,12 +161,20 @@ def reaches_target(value: float, target: float) -> bool:
   return bool(np.isfinite(value) and value >= target - 1e-9)
 
 
+CONFIRM_KEY = "eval/confirm_success"
+# Confirmation evals draw their episodes from epoch keys far above any real epoch's, so they
+# never repeat a curve eval's episodes.
+_CONFIRM_KEY_OFFSET = 1 << 30
+
+
 def success_stop(target: float | None, patience: int = 1) -> Callable[[Mapping], bool] | None:
   """The early-stop rule asked after each curve eval: True once ``patience`` evals in a row
-  reach ``target`` (None: never stop). The first eval of a few dozen episodes to reach a target
-  is often a lucky draw: Lift IMP-HRL s1's 97 % curve eval (32 episodes) scored 86 % on 100
-  fresh ones (docs/results.md, session 12). A second eval in a row lowers that chance, but was
-  not enough there (two 97 % evals, then 84 % on 100 episodes): more episodes per eval are."""
+  reach ``target`` (None: never stop). Where the eval carries a confirmation
+  (`with_stop_confirmation`), that success decides instead of the curve eval's. The first eval
+  of a few dozen episodes to reach a target is often a lucky draw: Lift IMP-HRL s1's 97 % curve
+  eval (32 episodes) scored 86 % on 100 fresh ones (docs/results.md, session 12). A second eval
+  in a row lowers that chance, but was not enough there (two 97 % evals, then 84 % on 100
+  episodes): more episodes per eval are."""
   if target is None:
     return None
   if patience < 1:
@@ -174,10 +182,39 @@ def success_stop(target: float | None, patience: int = 1) -> Callable[[Mapping],
   streak = [0]
 
   def stop(metrics: Mapping) -> bool:
-    streak[0] = streak[0] + 1 if reaches_target(metrics["eval/episode_success"], target) else 0
+    success = metrics.get(CONFIRM_KEY, metrics["eval/episode_success"])
+    streak[0] = streak[0] + 1 if reaches_target(success, target) else 0
     return streak[0] >= patience
 
   return stop
+
+
+def with_stop_confirmation(
+  eval_fn: Callable[[Any, int], dict[str, Any]], target: float | None, rounds: int
+) -> Callable[[Any, int], dict[str, Any]]:
+  """``eval_fn`` that, whenever its curve eval reaches ``target``, runs itself ``rounds`` more
+  times on fresh episodes and logs their pooled success as ``eval/confirm_success`` (with
+  ``eval/confirm_rounds``), which `success_stop` then reads. The stop so rests on episodes
+  that were not selected for reaching the target: a 32-episode curve eval that reads >= 95 %
+  is, one time in two or more, a policy at 85-90 % (Lift, session 12). Costs nothing until the
+  target is reached, and compiles nothing new (the same program on other keys)."""
+  if rounds < 0:
+    raise ValueError(f"confirmation rounds must be at least 0 (got {rounds})")
+  if target is None or rounds == 0:
+    return eval_fn
+
+  def confirmed_eval_fn(params: Any, epoch: int) -> dict[str, Any]:
+    out = eval_fn(params, epoch)
+    if not reaches_target(out["eval/episode_success"], target):
+      return out
+    extra = [eval_fn(params, _CONFIRM_KEY_OFFSET + epoch * rounds + j) for j in range(rounds)]
+    # Every round has the same number of episodes: the pooled success is their mean.
+    out[CONFIRM_KEY] = float(np.mean([e["eval/episode_success"] for e in extra]))
+    out["eval/confirm_rounds"] = float(rounds)
+    out["eval/epoch_eval_time"] += sum(float(e["eval/epoch_eval_time"]) for e in extra)
+    return out
+
+  return confirmed_eval_fn
 
 
 def first_reaching(

@@ -51,9 +51,14 @@ class SuiteRun:
   preset: str
   sac_overrides: dict[str, Any]
   stop_at_success: float = 0.95  # stop training at this curve-eval success (32 episodes)
-  # ... reached by this many curve evals in a row. 1 for every record so far; with 1, Lift runs
-  # ended at 86-90 % on 100 fresh episodes after curve evals of 97 % (session 12).
+  # ... reached by this many curve evals in a row. 1 for every record so far; with 1 and no
+  # confirmation, Lift runs ended at 86-90 % on 100 fresh episodes after curve evals of 97 %
+  # (session 12).
   stop_patience: int = 1
+  # ... and then by 3 more evals of 32 fresh episodes, pooled (`with_stop_confirmation`). A
+  # policy at 90 % passes both about 1 eval in 200, one at 95 % about 1 in 4 (binomial). Since
+  # session 13; the Door records and Lift's s0/s1 records of session 12 stopped without it.
+  stop_confirm_evals: int = 3
 
   @property
   def name(self) -> str:
@@ -134,6 +139,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
       progress=progress,
       stop_at_success=run.stop_at_success,
       stop_patience=run.stop_patience,
+      stop_confirm_evals=run.stop_confirm_evals,
     )
     if code != 0:
       raise RuntimeError(f"training {run.name} stopped with exit code {code}")
@@ -150,6 +156,9 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     seconds_to_success=seconds,
     env_steps_trained=last.get("training/env_steps"),
     seconds_trained=last.get("training/walltime_total", last.get("training/walltime")),
+    stop_rule=dict(
+      success=run.stop_at_success, patience=run.stop_patience, confirm_evals=run.stop_confirm_evals
+    ),
   )
   with open(os.path.join(run_dir, "eval.json"), "w") as f:
     json.dump(result, f, indent=2)

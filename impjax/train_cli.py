@@ -99,6 +99,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     help="stop only once N curve evals in a row reach --stop-at-success (default 1)",
   )
   p.add_argument(
+    "--stop-confirm-evals",
+    type=int,
+    default=0,
+    metavar="N",
+    help="when a curve eval reaches --stop-at-success, run N more evals of --eval-envs fresh "
+    "episodes each and stop only if their pooled success reaches it too (default 0: the curve "
+    "eval decides; a few dozen episodes are often a lucky draw)",
+  )
+  p.add_argument(
     "--no-stop-at-success",
     dest="stop_at_success",
     action="store_const",
@@ -145,6 +154,7 @@ RUN_CHECKS: dict[str, v.Kind] = {
   "gamma": v.NON_NEGATIVE,
   "stop_at_success": v.PROBABILITY,
   "stop_patience": v.POSITIVE_INT,
+  "stop_confirm_evals": v.NON_NEGATIVE_INT,
   # 0 is valid: stop after the first epoch (startup benchmarks use it).
   "time_limit": v.NON_NEGATIVE,
 }
@@ -247,6 +257,7 @@ def run(args: argparse.Namespace) -> int:
       progress=not args.no_progress,
       stop_at_success=args.stop_at_success,
       stop_patience=args.stop_patience,
+      stop_confirm_evals=args.stop_confirm_evals,
       time_limit_s=args.time_limit,
       profile_dir=getattr(args, "profile", None),
       profile_trace_epochs=getattr(args, "profile_trace_epochs", 2),

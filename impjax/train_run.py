@@ -85,6 +85,7 @@ def train_run(
   progress: bool,
   stop_at_success: float | None = None,
   stop_patience: int = 1,
+  stop_confirm_evals: int = 0,
   time_limit_s: float | None = None,
   profile_dir: str | None = None,
   profile_trace_epochs: int = 2,
@@ -99,7 +100,7 @@ def train_run(
   from impjax import checkpoint
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
-  from impjax.metrics import success_stop
+  from impjax.metrics import success_stop, with_stop_confirmation
   from impjax.startup import StartupTimer
 
   # The process's start counts for its first run only (the suite trains several in one process).
@@ -126,6 +127,7 @@ def train_run(
     num_control_steps=env.episode_control_steps,
     seed=run_cfg["seed"] + 10_000,
   )
+  eval_fn = with_stop_confirmation(eval_fn, stop_at_success, stop_confirm_evals)
 
   total = run_cfg["env_steps"]
   hooks = _RunHooks(out, total, progress, startup)

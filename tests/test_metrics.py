@@ -182,3 +182,35 @@ def test_success_stop_wants_patience_evals_in_a_row():
   assert metrics.success_stop(None) is None
   with pytest.raises(ValueError, match="at least 1"):
     metrics.success_stop(0.9, patience=0)
+
+
+def test_stop_confirmation_runs_fresh_evals_only_once_the_target_is_reached():
+  # A fake eval: the curve eval (small epochs) reads 0.97; confirmation keys read 0.9 / 1.0 / 0.8.
+  confirm_reads = iter([0.9, 1.0, 0.8])
+  calls = []
+
+  def eval_fn(params, epoch):
+    calls.append(epoch)
+    success = 0.97 if epoch < 1000 else next(confirm_reads)
+    if epoch == 3:
+      success = 0.5
+    return {"eval/episode_success": success, "eval/epoch_eval_time": 1.0}
+
+  confirmed = metrics.with_stop_confirmation(eval_fn, 0.95, rounds=3)
+  low = confirmed(None, 3)
+  assert calls == [3] and metrics.CONFIRM_KEY not in low  # below target: no extra evals
+  out = confirmed(None, 7)
+  assert calls[1] == 7 and len(calls) == 5
+  assert len(set(calls[2:])) == 3 and min(calls[2:]) > 10_000  # fresh keys, none a curve epoch
+  assert out[metrics.CONFIRM_KEY] == pytest.approx(0.9)  # (0.9 + 1.0 + 0.8) / 3
+  assert out["eval/confirm_rounds"] == 3.0 and out["eval/epoch_eval_time"] == 4.0
+  assert out["eval/episode_success"] == 0.97  # the curve keeps its own eval
+  # The stop reads the confirmation: 0.9 < 0.95, so a 0.97 curve eval does not stop ...
+  stop = metrics.success_stop(0.95)
+  assert not stop(out)
+  # ... and a confirmation that reaches the target does.
+  assert stop({"eval/episode_success": 0.97, metrics.CONFIRM_KEY: 0.96})
+  assert metrics.with_stop_confirmation(eval_fn, None, 3) is eval_fn
+  assert metrics.with_stop_confirmation(eval_fn, 0.9, 0) is eval_fn
+  with pytest.raises(ValueError, match="at least 0"):
+    metrics.with_stop_confirmation(eval_fn, 0.9, -1)

@@ -13,6 +13,7 @@ def test_a_run_with_every_option_at_an_edge_of_its_range(tmp_path, capsys):
   argv = ["train", "--out", str(out), "--no-progress", "--num-envs", "1", "--eval-envs", "1"]
   argv += ["--eval-every", "1", "--env-steps", "1", "--seed", "0", "--beta", "0", "--gamma", "0"]
   argv += ["--stop-at-success", "0", "--stop-patience", "1", "--time-limit", "0"]  # 0: one epoch
+  argv += ["--stop-confirm-evals", "1"]  # 1, not its edge 0: a confirmation eval runs in a real run
   for kv in (
     "horizon=1", "coupling_weight=1", "init_qpos_noise=0", "table_friction=[0.8,0.8]",
     "aff_penalty=0",
