@@ -96,7 +96,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     type=int,
     default=1,
     metavar="N",
-    help="stop only once N curve evals in a row reach --stop-at-success (default 1)",
+    help="stop only once N curve evals in a row reach --stop-at-success (default 1; the count "
+    "starts again with --resume)",
   )
   p.add_argument(
     "--stop-confirm-evals",
