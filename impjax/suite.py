@@ -197,8 +197,8 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   """Markdown: one row per run (steps and wall-clock to 90 %, final success, force, f_comp)."""
   lines = [
     "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
-    "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap |",
-    "|---|---:|---:|---:|---:|---:|---:|---|",
+    "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap | stop |",
+    "|---|---:|---:|---:|---:|---:|---:|---|---|",
   ]
   for r in results:
     force = (
@@ -213,9 +213,22 @@ def summary_table(results: list[dict[str, Any]]) -> str:
       f"| {_fmt(r['seconds_to_90'], ' s', 'not reached')} | {_fmt(r['env_steps_trained'])} "
       f"| {100 * r['success_rate']:.0f} % | {force} "
       f"| {comp:.2f} |".replace("nan", "n/a")
-      + f" {r.get('sac_label', 'n/a')} |"
+      + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} |"
     )
   return "\n".join(lines) + "\n"
+
+
+def stop_label(result: dict[str, Any]) -> str:
+  """The early stop a run's eval.json recorded: 'curve 95 %' or 'curve 95 % + 3 x 32 fresh'.
+  Records before session 13 carry no ``stop_rule``: every one stopped at its first curve eval
+  >= 95 % (SuiteRun's default then, patience 1, no confirmation)."""
+  rule = result.get("stop_rule") or {"success": 0.95, "patience": 1, "confirm_evals": 0}
+  label = f"curve {100 * rule['success']:.0f} %"
+  if rule["patience"] > 1:
+    label += f" x{rule['patience']} in a row"
+  if rule["confirm_evals"]:
+    label += f" + {rule['confirm_evals']} x 32 fresh"
+  return label
 
 
 def sac_label(run_dir: str) -> str:

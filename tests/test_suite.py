@@ -77,6 +77,8 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   np.testing.assert_array_equal(saved["log_alpha"]["w"], np.full((2, 2), 3, np.float32))
   table = (tmp_path / "data" / "summary.md").read_text()
   assert "| door-imp-hrl-s2 | 50,000 | 600 s | 60,000 | 97 % | 120 ± 10 | 0.90 | n/a |" in table
+  # A record without a stop rule stopped on its curve eval alone (every one before session 13).
+  assert table.count("| n/a | curve 95 % |") == 3
   # The critics and cap each record was trained with (the `cpu` preset changed between them).
   sac = {"q_layer_norm": False, "max_alpha": 2.0}
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
@@ -97,6 +99,8 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   # The curves of every exported run, one panel per task.
   png = (tmp_path / "data" / "curves.png").read_bytes()
   assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5_000
+  rule = {"success": 0.95, "patience": 2, "confirm_evals": 3}
+  assert suite.stop_label({"stop_rule": rule}) == "curve 95 % x2 in a row + 3 x 32 fresh"
   with pytest.raises(ValueError, match="valid suites"):
     suite.run_suite("tpu")
 
