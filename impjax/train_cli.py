@@ -83,6 +83,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     metavar="KEY=VALUE",
     help="SAC config override (repeatable), e.g. --sac batch_size=1024",
   )
+  add_stop_arguments(p)
+  p.add_argument(
+    "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"
+  )
+  p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
+  p.add_argument(
+    "--profile",
+    default=None,
+    metavar="DIR",
+    help="write a jax.profiler trace of 2 epochs after the first to DIR/trace and the epoch's "
+    "time breakdown (device, host, eval, rollout and update chunks alone, recompiles) to "
+    "DIR/profile.json (impjax.agents.profile); blocks on every epoch",
+  )
+  p.add_argument(
+    "--profile-trace-epochs",
+    type=int,
+    default=2,
+    metavar="N",
+    help="with --profile: epochs in the trace (default 2; 0: no trace). On a CPU an MJX "
+    "task's trace records every op of the physics loops: keep it 0 there (tens of GB)",
+  )
+  p.add_argument(
+    "--distributed",
+    action="store_true",
+    help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
+    "JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
+  )
+
+
+def add_stop_arguments(p: argparse.ArgumentParser) -> None:
+  """The early-stop flags: a success target, its patience and its confirmation."""
   p.add_argument(
     "--stop-at-success",
     type=float,
@@ -114,32 +145,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     action="store_const",
     const=None,
     help="train the whole --env-steps budget whatever the eval success",
-  )
-  p.add_argument(
-    "--time-limit", type=float, default=None, metavar="SECONDS", help="stop after this wall-clock"
-  )
-  p.add_argument("--no-progress", action="store_true", help="plain log lines, no progress bar")
-  p.add_argument(
-    "--profile",
-    default=None,
-    metavar="DIR",
-    help="write a jax.profiler trace of 2 epochs after the first to DIR/trace and the epoch's "
-    "time breakdown (device, host, eval, rollout and update chunks alone, recompiles) to "
-    "DIR/profile.json (impjax.agents.profile); blocks on every epoch",
-  )
-  p.add_argument(
-    "--profile-trace-epochs",
-    type=int,
-    default=2,
-    metavar="N",
-    help="with --profile: epochs in the trace (default 2; 0: no trace). On a CPU an MJX "
-    "task's trace records every op of the physics loops: keep it 0 there (tens of GB)",
-  )
-  p.add_argument(
-    "--distributed",
-    action="store_true",
-    help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
-    "JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
   )
 
 
