@@ -112,7 +112,13 @@ def time_to_target(rows: list[dict], target: float = TARGET) -> tuple[float | No
 
 
 def finished(run_dir: str) -> bool:
-  return os.path.exists(os.path.join(run_dir, "eval.json"))
+  """Whether the suite trained and evaluated ``run_dir``: its eval.json is the suite's (with the
+  training figures), not one a plain ``impjax eval`` wrote into a run still in training."""
+  try:
+    with open(os.path.join(run_dir, "eval.json")) as f:
+      return "env_steps_trained" in json.load(f)
+  except (OSError, ValueError):
+    return False
 
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:

@@ -99,6 +99,13 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   # The curves of every exported run, one panel per task.
   png = (tmp_path / "data" / "curves.png").read_bytes()
   assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5_000
+  # An `impjax eval` of a run still in training writes a plain eval.json: not finished.
+  plain = tmp_path / "runs" / "lift-maple-s1"
+  plain.mkdir()
+  (plain / "eval.json").write_text(json.dumps({"success_rate": 0.7}))
+  assert not suite.finished(str(plain)) and suite.finished(
+    str(tmp_path / "runs" / "door-imp-hrl-s0")
+  )
   rule = {"success": 0.95, "patience": 2, "confirm_evals": 3}
   assert suite.stop_label({"stop_rule": rule}) == "curve 95 % x2 in a row + 3 x 32 fresh"
   with pytest.raises(ValueError, match="valid suites"):
