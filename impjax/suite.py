@@ -35,6 +35,7 @@ from typing import Any
 
 TARGET = 0.9  # the suite's success threshold (time-to-90 %, and >= 90 % final)
 EVAL_EPISODES = 100
+CURVE_EPISODES = 32  # episodes per curve eval (and per confirmation eval)
 
 # CPU: the `cpu` SAC preset at 32 envs (2 shared cores). GPU: `fast` at 128 envs per seed with
 # four SGD steps per 16 env steps and LayerNorm critics.
@@ -92,7 +93,7 @@ def run_config(run: SuiteRun) -> dict[str, Any]:
     env_steps=run.env_steps,
     eval_every=None,
     eval_every_steps=None,
-    eval_envs=32,
+    eval_envs=CURVE_EPISODES,
     env_overrides={},
     sac_overrides=dict(run.sac_overrides),
   )
@@ -233,7 +234,7 @@ def stop_label(result: dict[str, Any]) -> str:
   if rule["patience"] > 1:
     label += f" x{rule['patience']} in a row"
   if rule["confirm_evals"]:
-    label += f" + {rule['confirm_evals']} x 32 fresh"
+    label += f" + {rule['confirm_evals']} x {CURVE_EPISODES} fresh"
   return label
 
 
@@ -398,5 +399,5 @@ def write_curves(name: str, export: str) -> str | None:
   if not panels:
     return None
   path = os.path.join(export, "curves.png")
-  plots.learning_curves(panels, path=path, ylabel="eval success (32 episodes)")
+  plots.learning_curves(panels, path=path, ylabel=f"eval success ({CURVE_EPISODES} episodes)")
   return path
