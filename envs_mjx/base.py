@@ -46,6 +46,8 @@ from impjax.primitives import (
 
 ASSET_DIR = os.path.dirname(__file__)
 BACKENDS = ("mjx", "c")
+PRIMITIVE_FRAMES = ("table", "world")
+NOMINAL_TABLE_Z = 0.8  # table top (m) before the randomised height offset
 MAX_SUBSTEPS = 1000
 
 
@@ -68,7 +70,10 @@ class TaskConfig:
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
   table_friction: tuple[float, float] = (0.5, 1.2)
-  table_height: tuple[float, float] = (-0.02, 0.02)  # offset from 0.80 m
+  table_height: tuple[float, float] = (-0.02, 0.02)  # offset from NOMINAL_TABLE_Z
+  # Frame of the primitives' positions (bounds, lift height, limits): "table" moves it with the
+  # randomised table height (MAPLE's bounds are for a fixed 0.80 m table), "world" keeps it fixed.
+  primitive_frame: str = "table"
   init_qpos_noise: float = 0.05  # rad, uniform per arm joint: moves the initial EE position
   max_qvel: float = 100.0  # beyond this the physics is declared unstable
   # Physics of control_step: "mjx" (MJX, any device) or "c" (MuJoCo C through jitted host
@@ -126,6 +131,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),
   "table_height": v.ordered_pair(v.FINITE),
+  "primitive_frame": v.one_of(*PRIMITIVE_FRAMES),
   "init_qpos_noise": v.NON_NEGATIVE,
   "max_qvel": v.POSITIVE,
   "backend": v.one_of(*BACKENDS),
@@ -287,6 +293,12 @@ class PandaPrimitiveEnv:
     return m.replace(geom_pos=geom_pos, geom_friction=geom_friction)
 
   # ---- kinematics helpers ---------------------------------------------------------------------
+  def primitive_origin(self, info: dict) -> jax.Array:
+    """Origin of the primitives' frame in the world: raised by the table's randomised height
+    offset in the "table" frame, so a parameter means the same place above the table."""
+    dz = info["table_dz"] if self.config.primitive_frame == "table" else jnp.zeros(())
+    return jnp.array([0.0, 0.0, 1.0]) * dz
+
   def ee_pose(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
     return data.site_xpos[self._site], data.site_xmat[self._site].reshape(3, 3)
 
@@ -337,7 +349,7 @@ class PandaPrimitiveEnv:
       k_fric, (), minval=cfg.table_friction[0], maxval=cfg.table_friction[1]
     )
     table_dz = jax.random.uniform(k_h, (), minval=cfg.table_height[0], maxval=cfg.table_height[1])
-    table_z = 0.8 + table_dz
+    table_z = NOMINAL_TABLE_Z + table_dz
     qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
     noise = jax.random.uniform(k_q, (7,), minval=-cfg.init_qpos_noise, maxval=cfg.init_qpos_noise)
     qpos = qpos.at[self._arm_qpos].set(jnp.asarray(HOME_QPOS, jnp.float32) + noise)
@@ -438,7 +450,7 @@ class PandaPrimitiveEnv:
   ) -> jax.Array:
     cfg = self.config
     points, mask, tau = self.keypoints(data, info)
-    point = reach_point(prim_id, params, cfg.primitives)
+    point = reach_point(prim_id, params, cfg.primitives) + self.primitive_origin(info)
     a_pos = affordance.position_affordance(
       point, points[prim_id], mask[prim_id], tau[prim_id], cfg.aff_scale
     )
@@ -490,7 +502,7 @@ class PandaPrimitiveEnv:
     prim_id, params, clipped = self.decode_action(action)
     k0 = self.initial_stiffness(prim_id, params)
     aff = self.primitive_affordance(data, info, prim_id, params, k0)
-    new_prim = start_primitive(prim_id, params, pos, yaw)
+    new_prim = start_primitive(prim_id, params, pos - self.primitive_origin(info), yaw)
     select = lambda a, b: jax.tree.map(lambda x, y: jnp.where(latch, x, y), a, b)
     info["prim"] = select(new_prim, info["prim"])
     info["stiffness"] = jnp.where(latch, k0, info["stiffness"])
@@ -506,10 +518,11 @@ class PandaPrimitiveEnv:
     """Primitive logic -> waypoint -> setpoint (and gripper command); returns the command."""
     cfg = self.config
     ctrl_cfg = cfg.controller
-    command, prim_state = primitive_command(info["prim"], pos, yaw, cfg.primitives)
+    origin = self.primitive_origin(info)
+    command, prim_state = primitive_command(info["prim"], pos - origin, yaw, cfg.primitives)
     info["prim"] = prim_state
     lim = cfg.primitives.position_limits
-    waypoint = jnp.clip(command.waypoint, jnp.asarray(lim[0]), jnp.asarray(lim[1]))
+    waypoint = jnp.clip(command.waypoint, jnp.asarray(lim[0]), jnp.asarray(lim[1])) + origin
     interpolate = ctrl_cfg.interpolate and self.method.interpolate
     if interpolate:
       setpoint = interpolate_setpoint(info["setpoint"], waypoint, ctrl_cfg.max_pos_step)

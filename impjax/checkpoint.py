@@ -286,7 +286,7 @@ def load_params(run_dir: str, kind: str = "params") -> RunParams:
   from impjax.agents import train as sac_train
 
   cfg, step = check_run(run_dir, kind)
-  env = envs_mjx.make(cfg["task"], method=cfg["method"], **cfg.get("env_overrides", {}))
+  env = envs_mjx.make(cfg["task"], method=cfg["method"], **recorded_env_overrides(cfg))
   sac = recorded_sac_config(cfg)
   networks = sac_train.make_networks(env, sac)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
@@ -304,6 +304,15 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   run = load_params(run_dir, kind)
   make_policy = sac_train.make_policy_factory(run.networks)
   return run.env, make_policy(run.params, deterministic=deterministic), run.config
+
+
+def recorded_env_overrides(cfg: dict) -> dict:
+  """The env overrides of a run folder's config.json, with the primitive frame it trained in.
+
+  Runs record their frame (``primitive_frame``); runs from before the frame existed (no
+  entry) trained in the "world" frame, so they resume and evaluate in it.
+  """
+  return {"primitive_frame": "world", **cfg.get("env_overrides", {})}
 
 
 def recorded_sac_config(cfg: dict) -> Any:

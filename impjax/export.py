@@ -49,7 +49,7 @@ def build_meta(
 ) -> dict[str, Any]:
   """meta.json's content for task ``task`` with TaskConfig ``config`` (see docs/deploy.md)."""
   import impjax
-  from envs_mjx import panda
+  from envs_mjx import base, panda
   from impjax.methods import get_method
   from impjax.primitives import POSITION_PARAM_DIM
 
@@ -77,6 +77,10 @@ def build_meta(
     },
     "controller": dataclasses.asdict(config.controller),
     "primitives": dataclasses.asdict(config.primitives),
+    # "table": the primitives' positions are relative to a table top at 0.80 m (table_z moves
+    # them); "world": fixed. Exports without the key were trained in the world frame.
+    "primitive_frame": config.primitive_frame,
+    "nominal_table_z": float(base.NOMINAL_TABLE_Z),
     "timing": {"control_dt": config.control_dt, "sim_dt": config.sim_dt, "horizon": config.horizon},
     "robot": {
       "finger_open": float(panda.FINGER_OPEN),

@@ -47,8 +47,18 @@ def _to_unit(x: np.ndarray, low, high) -> np.ndarray:
   return np.clip(2.0 * (x - low) / (high - low) - 1.0, -1.0, 1.0)
 
 
-def encode(env, primitive: str, params: np.ndarray | None, stiffness, batch: int) -> np.ndarray:
-  """World-unit parameters -> a batch of MAPLE-layout actions for ``env``."""
+def encode(
+  env,
+  primitive: str,
+  params: np.ndarray | None,
+  stiffness,
+  batch: int,
+  origin: np.ndarray | None = None,
+) -> np.ndarray:
+  """World-unit parameters -> a batch of MAPLE-layout actions for ``env``.
+
+  ``origin`` ``(batch, 3)``: each env's primitive-frame origin (:func:`primitive_origins`);
+  positions are shifted into that frame (default: the world frame)."""
   cfg = env.config.primitives
   ctrl = env.config.controller
   pid = PRIMITIVE_NAMES.index(primitive)
@@ -58,7 +68,9 @@ def encode(env, primitive: str, params: np.ndarray | None, stiffness, batch: int
   n = POSITION_PARAM_DIM[pid]
   unit = np.zeros((batch, n), np.float32)
   if n:
-    p = np.asarray(params, np.float32).reshape(batch, n)
+    p = np.array(params, np.float32).reshape(batch, n)
+    if origin is not None and primitive != "atomic":
+      p[:, :3] -= np.asarray(origin, np.float32)
     if primitive == "atomic":
       unit = np.clip(p / cfg.atomic_delta_scale, -1, 1)
     elif primitive in ("reach", "reach_osc"):
@@ -81,6 +93,11 @@ def encode(env, primitive: str, params: np.ndarray | None, stiffness, batch: int
 # ---- helpers on batched states -----------------------------------------------------------------
 def _np(x) -> np.ndarray:
   return np.array(jax.device_get(x))  # a writable host copy
+
+
+def primitive_origins(env, states) -> np.ndarray:
+  """``(batch, 3)`` origins of the envs' primitive frames (``env.primitive_origin``)."""
+  return _np(jax.vmap(env.primitive_origin)(states.info))
 
 
 def ee_pos(env, state) -> np.ndarray:
@@ -241,7 +258,8 @@ def run_script(env, states, script: list[Call], step_fn=None, log: bool = False)
   batch = states.obs.shape[0]
   for i, call in enumerate(script):
     params = call.params(env, states) if call.params is not None else None
-    action = encode(env, call.primitive, params, call.stiffness, batch)
+    origin = primitive_origins(env, states)
+    action = encode(env, call.primitive, params, call.stiffness, batch, origin)
     states = step_fn(states, jnp.asarray(action))
     if log:
       succ = float(np.mean(_np(states.metrics["success"])))
@@ -275,7 +293,8 @@ class ScriptPolicy:
       call = self.script[k]
       params = call.params(env, states) if call.params is not None else None
       sel = needs & (self.index == k)
-      actions[sel] = encode(env, call.primitive, params, call.stiffness, batch)[sel]
+      origin = primitive_origins(env, states)
+      actions[sel] = encode(env, call.primitive, params, call.stiffness, batch, origin)[sel]
     self.index = self.index + needs
     return actions
 

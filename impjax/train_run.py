@@ -109,12 +109,21 @@ def train_run(
   if resume and checkpoint.latest_step(out) is None:
     return _error(f"{out} has no checkpoint to resume from")
   startup.enter("build")
+  if resume:  # the env it trained in (config.json's overrides and primitive frame)
+    run_cfg = {**run_cfg, "env_overrides": checkpoint.recorded_env_overrides(run_cfg)}
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   _, sac = build_configs(run_cfg)
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
-    run_cfg = {**run_cfg, "sac": dataclasses.asdict(sac), "device": str(jax.devices()[0])}
+    # The frame is recorded so that a later default cannot change what the run's policy means.
+    overrides = {"primitive_frame": env.config.primitive_frame, **run_cfg["env_overrides"]}
+    run_cfg = {
+      **run_cfg,
+      "env_overrides": overrides,
+      "sac": dataclasses.asdict(sac),
+      "device": str(jax.devices()[0]),
+    }
     checkpoint.write_config(out, run_cfg)
   num_envs = run_cfg["num_envs"]
   # Eval cadence: --eval-every (epochs) wins; None lets `train` take the config's

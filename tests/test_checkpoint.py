@@ -88,3 +88,12 @@ def test_a_recorded_run_keeps_its_sac_settings_when_the_preset_changes(monkeypat
   # A field this version no longer has: a clear error, not a TypeError deep inside.
   with pytest.raises(ValueError, match="not SACConfig fields"):
     checkpoint.recorded_sac_config({**recorded, "sac": {**recorded["sac"], "old_knob": 1}})
+
+
+def test_a_run_recorded_before_the_primitive_frame_evaluates_in_the_world_frame():
+  """Runs record their primitive frame; config.json files without it were trained when the
+  primitives' frame was the world's, so they resume and evaluate in that frame."""
+  assert checkpoint.recorded_env_overrides({"env_overrides": {}}) == {"primitive_frame": "world"}
+  assert checkpoint.recorded_env_overrides({}) == {"primitive_frame": "world"}
+  recorded = {"env_overrides": {"primitive_frame": "table", "beta": 2.0}}
+  assert checkpoint.recorded_env_overrides(recorded) == recorded["env_overrides"]

@@ -29,6 +29,13 @@ def _action(env, prim_name, position_params, k_norm=None):
   return jnp.asarray(a)
 
 
+def _origin(state) -> np.ndarray:
+  """The primitives' frame origins of a batch (Lift's default "table" frame): the table's
+  randomised height offset, computed here from ``table_z`` rather than by the env."""
+  dz = np.asarray(state.info["table_z"]) - 0.80
+  return np.stack([np.zeros_like(dz), np.zeros_like(dz), dz], axis=1)
+
+
 def _k_norm(k, env):
   c = env.config.controller
   return 2.0 * (k - c.k_min) / (c.k_max - c.k_min) - 1.0
@@ -49,9 +56,10 @@ def test_reach_hits_random_targets(lift):
     state = reset(jax.random.split(jax.random.PRNGKey(100 + rep), N))
     lo, hi = np.array(cfg.xyz_bounds[0]), np.array(cfg.xyz_bounds[1])
     lo[2] = 0.86  # above the table (its top is at 0.78-0.82 m) and the cube
+    hi[2] = 1.06  # below the top bound (1.10) in every env's table frame
     targets = rng.uniform(lo, hi, size=(N, 3))
-    action = _action(env, "reach", _norm(targets, cfg.xyz_bounds), _k_norm(150.0, env))
-    state = step(state, action)
+    params = _norm(targets - _origin(state), cfg.xyz_bounds)
+    state = step(state, _action(env, "reach", params, _k_norm(150.0, env)))
     ee = np.asarray(state.data.site_xpos[:, env._site])
     dist = np.linalg.norm(ee - targets, axis=1)
     assert np.all(np.asarray(state.info["prim"].prim_id) == REACH)
@@ -70,17 +78,40 @@ def _grasp_then_reach(lift, reach_z):
   quat = np.asarray(state.data.xquat[:, env._cube_body])
   yaw = 2 * np.arctan2(quat[:, 3], quat[:, 0])
   grasp_yaw = (yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4  # a cube is symmetric under 90 deg
+  origin = _origin(state)
   params = np.concatenate(
-    [_norm(cube, cfg.grasp_push_xyz_bounds), (grasp_yaw / cfg.yaw_range)[:, None]], axis=1
+    [_norm(cube - origin, cfg.grasp_push_xyz_bounds), (grasp_yaw / cfg.yaw_range)[:, None]],
+    axis=1,
   )
   state = step(state, _action(env, "grasp", params, _k_norm(150.0, env)))
   assert np.all(np.asarray(state.info["prim"].prim_id) == GRASP)
   target = cube.copy()
   target[:, 2] = reach_z(np.asarray(state.info["table_z"]))
-  state = step(state, _action(env, "reach", _norm(target, cfg.xyz_bounds), _k_norm(150.0, env)))
+  params = _norm(target - origin, cfg.xyz_bounds)
+  state = step(state, _action(env, "reach", params, _k_norm(150.0, env)))
   lifted = np.asarray(state.data.xpos[:, env._cube_body, 2]) - np.asarray(state.info["table_z"])
   assert np.all(np.asarray(state.metrics["unstable"]) == 0)
   return np.asarray(state.metrics["success"]), lifted
+
+
+def test_one_reach_parameter_is_one_height_above_every_table(lift):
+  """In the "table" frame a primitive's position parameter means a place above the table:
+  one reach goal for the whole batch ends at one height above each env's randomised table
+  (the world frame would put it at one world height, off by the table's spread)."""
+  env, reset, step = lift
+  cfg = env.config.primitives
+  state = reset(jax.random.split(jax.random.PRNGKey(3), N))
+  table_z = np.asarray(state.info["table_z"])
+  assert np.ptp(table_z) > 0.02  # the batch's tables differ by more than the tolerance below
+  goal = np.array([-0.05, 0.05, 0.90])  # in the frame of a table at its nominal 0.80 m
+  params = np.tile(_norm(goal, cfg.xyz_bounds), (N, 1))
+  state = step(state, _action(env, "reach", params, _k_norm(150.0, env)))
+  ee = np.asarray(state.data.site_xpos[:, env._site])
+  np.testing.assert_allclose(ee[:, :2], np.tile(goal[:2], (N, 1)), atol=0.02)
+  above = ee[:, 2] - table_z
+  np.testing.assert_allclose(above, goal[2] - 0.80, atol=0.02)  # the reach's threshold
+  print("table_z spread", np.ptp(table_z), "height above table spread", np.ptp(above))
+  assert np.ptp(above) < np.ptp(table_z) / 2
 
 
 def test_scripted_grasp_then_reach_lifts_cube(lift):

@@ -100,6 +100,21 @@ def test_export_writes_versioned_format(runtime_export):
     assert {"task/kernel_0", "param/kernel_2"} <= set(z.files)
 
 
+def test_runtime_runs_the_primitives_in_their_training_frame(runtime_export):
+  """The export says the frame; the runtime's origin is the table's offset from the nominal
+  0.80 m in the "table" frame, none in the "world" frame (exports from before the key)."""
+  task, out, cfg, _, _ = runtime_export
+  meta = json.load(open(os.path.join(out, "meta.json")))
+  assert meta["primitive_frame"] == cfg.primitive_frame == "table"
+  assert meta["nominal_table_z"] == 0.8
+  rt = Runtime.load(out)
+  state = _recorded_states(task, 1)[0]
+  state = dataclasses.replace(state, table_z=0.815)
+  np.testing.assert_allclose(rt.primitive_origin(state), [0.0, 0.0, 0.015], atol=1e-12)
+  del rt.meta["primitive_frame"]
+  np.testing.assert_array_equal(rt.primitive_origin(state), np.zeros(3))
+
+
 BLOCKED_RUN = textwrap.dedent(
   """
   import importlib.abc, json, sys

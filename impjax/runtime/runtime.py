@@ -175,21 +175,30 @@ class Runtime:
         k_max=float(self.ctrl["k_max"]),
       )
 
-  def _latch(self, obs: np.ndarray, pos: np.ndarray, yaw: float) -> None:
+  def _latch(self, obs: np.ndarray, pos: np.ndarray, yaw: float, origin: np.ndarray) -> None:
     local, params, _ = self.policy.act(obs)
     prim_id = self.skill_ids[local]
     params = np.clip(params, -1.0, 1.0)
     self._local = local
-    self.prim = _start(prim_id, params, pos, yaw)
+    self.prim = _start(prim_id, params, pos - origin, yaw)
     self.stiffness = self.initial_stiffness(prim_id, params)
     self.setpoint, self.setpoint_yaw = pos.copy(), yaw
 
-  def _setpoint(self, pos: np.ndarray, yaw: float):
-    """Primitive logic -> waypoint (clipped to the workspace) -> interpolated setpoint."""
+  def primitive_origin(self, state: RobotState) -> np.ndarray:
+    """The primitives' frame origin in the world (envs_mjx's ``primitive_origin``): raised by
+    the table's height above 0.80 m in the "table" frame (exports before it: "world")."""
+    if self.meta.get("primitive_frame", "world") == "table":
+      nominal = float(self.meta["nominal_table_z"])
+      return np.array([0.0, 0.0, float(state.table_z) - nominal])
+    return np.zeros(3)
+
+  def _setpoint(self, pos: np.ndarray, yaw: float, origin: np.ndarray):
+    """Primitive logic (in the primitives' frame, ``pos`` there) -> waypoint (clipped to the
+    workspace) -> interpolated world setpoint."""
     c = self.ctrl
     cmd, self.prim = primitive_command(self.prim, pos, yaw, self.prim_cfg)
     lim = self.prim_cfg["position_limits"]
-    waypoint = np.clip(cmd.waypoint, np.asarray(lim[0]), np.asarray(lim[1]))
+    waypoint = np.clip(cmd.waypoint, np.asarray(lim[0]), np.asarray(lim[1])) + origin
     if c["interpolate"] and self.method["interpolate"]:
       self.setpoint = control.interpolate_setpoint(self.setpoint, waypoint, c["max_pos_step"])
       dyaw = float(control.wrap_angle(cmd.yaw - self.setpoint_yaw))
@@ -210,9 +219,11 @@ class Runtime:
       self._feedback(state, pos, yaw)
     obs = self.observation(state)
     new = self._needs_action
+    # The primitives run in their training frame (see primitive_origin).
+    origin = self.primitive_origin(state)
     if new:
-      self._latch(obs, pos, yaw)
-    cmd = self._setpoint(pos, yaw)
+      self._latch(obs, pos, yaw, origin)
+    cmd = self._setpoint(pos - origin, yaw, origin)
     robot = self.meta["robot"]
     ramp = robot["gripper_speed"] * self.control_dt
     self.finger_target = float(
