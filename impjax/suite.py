@@ -204,8 +204,9 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   """Markdown: one row per run (steps and wall-clock to 90 %, final success, force, f_comp)."""
   lines = [
     "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
-    "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap | stop |",
-    "|---|---:|---:|---:|---:|---:|---:|---|---|",
+    "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap | stop "
+    "| primitive frame |",
+    "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
   ]
   for r in results:
     force = (
@@ -220,7 +221,7 @@ def summary_table(results: list[dict[str, Any]]) -> str:
       f"| {_fmt(r['seconds_to_90'], ' s', 'not reached')} | {_fmt(r['env_steps_trained'])} "
       f"| {100 * r['success_rate']:.0f} % | {force} "
       f"| {comp:.2f} |".replace("nan", "n/a")
-      + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} |"
+      + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} | {r.get('frame_label', 'n/a')} |"
     )
   return "\n".join(lines) + "\n"
 
@@ -253,6 +254,22 @@ def sac_label(run_dir: str) -> str:
   return f"{'LayerNorm' if sac['q_layer_norm'] else 'plain'}, " + (
     "no cap" if cap is None else f"cap {cap:g}"
   )
+
+
+def frame_label(run_dir: str) -> str:
+  """'table' / 'world': the primitive frame a run folder trained in (records before the frame
+  was recorded trained in 'world')."""
+  from impjax import checkpoint
+
+  try:
+    return checkpoint.recorded_env_overrides(checkpoint.read_config(run_dir))["primitive_frame"]
+  except (OSError, ValueError):
+    return "n/a"
+
+
+def run_labels(run_dir: str) -> dict[str, str]:
+  """The summary's per-run set-up labels, read from the run folder's config.json."""
+  return {"sac_label": sac_label(run_dir), "frame_label": frame_label(run_dir)}
 
 
 def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]:
@@ -350,7 +367,7 @@ def run_suite(
         f"({time.time() - t0:.0f} s this session)",
         flush=True,
       )
-    results.append({**result, "sac_label": sac_label(run_dir)})
+    results.append({**result, **run_labels(run_dir)})
     if export:
       export_run(run_dir, os.path.join(export, run.name))
       write_summary(name, export)
@@ -369,7 +386,7 @@ def write_summary(name: str, export: str) -> str:
     path = os.path.join(export, run.name, "eval.json")
     if os.path.exists(path):
       with open(path) as f:
-        rows.append({**json.load(f), "sac_label": sac_label(os.path.join(export, run.name))})
+        rows.append({**json.load(f), **run_labels(os.path.join(export, run.name))})
   table = summary_table(rows)
   with open(os.path.join(export, "summary.md"), "w") as f:
     f.write(table)

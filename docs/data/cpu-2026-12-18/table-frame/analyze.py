@@ -1,28 +1,41 @@
-import numpy as np, sys
-d = np.load(sys.argv[1] if len(sys.argv) > 1 else "/work/diag/trace_out.npz")
-tz = d["tz"][0]; succ = d["succ_any"]
+"""Lift success by table height and grasp outcomes by where each grasp ended:
+``python analyze.py OUT.npz`` (a trace.py output)."""
+
+import sys
+
+import numpy as np
+
+GRASP = 2  # Lift's local index of grasp (skills: atomic, reach, grasp, push, open)
+d = np.load(sys.argv[1])
+tz, succ = d["tz"][0], d["succ_any"]
 print("n", len(succ), "success", succ.mean())
-bins = np.linspace(0.78, 0.82, 5)
-for lo, hi in zip(bins[:-1], bins[1:]):
+edges = np.linspace(0.78, 0.82, 5)
+for lo, hi in zip(edges[:-1], edges[1:], strict=True):
   m = (tz >= lo) & (tz < hi)
   print(f"table {lo:.2f}-{hi:.2f}: n {m.sum():3d} success {succ[m].mean():.2f}")
-# first grasp of each episode: dz = ee z - cube z at its end, grasped?
 T, N = d["needs"].shape
-k = 5
-rows = []
+rows = []  # per grasp call at its end: (site above cube centre, grasped, xy distance)
 for e in range(N):
-  start = None
+  prim = None
   for t in range(T):
-    if d["needs"][t, e]: start = t; p = int(np.argmax(d["a"][t, e, :k]))
-    if d["done"][t, e] and start is not None and p == 2:
-      rows.append((e, d["ee"][t, e, 2] - d["cube"][t, e, 2], d["grasped"][t, e], d["width"][t, e],
-                   np.linalg.norm(d["ee"][t, e, :2] - d["cube"][t, e, :2]), tz[e]))
-    if d["epdone"][t, e]: break
+    if d["needs"][t, e]:
+      prim = int(np.argmax(d["a"][t, e, :5]))
+    if d["done"][t, e] and prim == GRASP:
+      dz = d["ee"][t, e, 2] - d["cube"][t, e, 2]
+      dxy = np.linalg.norm(d["ee"][t, e, :2] - d["cube"][t, e, :2])
+      rows.append((dz, d["grasped"][t, e], dxy))
+    if d["epdone"][t, e]:
+      break
 r = np.array(rows)
-print("grasp calls", len(r), "grasped at end", r[:, 2].mean())
-for lo, hi in [(0, .02), (.02, .025), (.025, .03), (.03, .035), (.035, .05), (.05, 1)]:
-  m = (r[:, 1] >= lo) & (r[:, 1] < hi)
-  if m.sum(): print(f"site-cube dz {lo:.3f}-{hi:.3f}: n {m.sum():3d} grasped {r[m,2].mean():.2f}  xy err {r[m,4].mean():.3f}")
-for lo, hi in [(0, .005), (.005, .01), (.01, .015), (.015, .02), (.02, 1)]:
-  m = (r[:, 4] >= lo) & (r[:, 4] < hi)
-  if m.sum(): print(f"xy err {lo:.3f}-{hi:.3f}: n {m.sum():3d} grasped {r[m,2].mean():.2f}")
+print("grasp calls", len(r), "grasped at end", r[:, 1].mean())
+for lo, hi in [(0, 0.02), (0.02, 0.025), (0.025, 0.03), (0.03, 0.035), (0.035, 0.05), (0.05, 1)]:
+  m = (r[:, 0] >= lo) & (r[:, 0] < hi)
+  if m.sum():
+    print(
+      f"site-cube dz {lo:.3f}-{hi:.3f}: n {m.sum():3d} grasped {r[m, 1].mean():.2f}"
+      f"  xy err {r[m, 2].mean():.3f}"
+    )
+for lo, hi in [(0, 0.005), (0.005, 0.01), (0.01, 0.015), (0.015, 0.02), (0.02, 1)]:
+  m = (r[:, 2] >= lo) & (r[:, 2] < hi)
+  if m.sum():
+    print(f"xy err {lo:.3f}-{hi:.3f}: n {m.sum():3d} grasped {r[m, 1].mean():.2f}")
