@@ -30,8 +30,9 @@
 #                  LONG_PIECE=preset-bg: the `cpu` preset (32 envs per seed, the CPU suite's
 #                  settings) with many seeds as replicas: Door x IMP-HRL/MAPLE x (LayerNorm
 #                  critics, no cap: today's preset | plain critics, max_alpha=2: the old one),
-#                  8 seeds each, 150k env steps; Lift x IMP-HRL/MAPLE (today's preset), 6 seeds,
-#                  LONG_LIMIT s. Six reproduce processes on one GPU.
+#                  8 seeds each, 150k env steps; Lift x IMP-HRL/MAPLE (today's preset) x the
+#                  primitives' frame (table: today's default | world: before 2026-12-18), 6
+#                  seeds, LONG_LIMIT s. Eight reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -118,15 +119,18 @@ case $PIECE in
       --force-episodes 100 --success-target 0.9 --no-progress)
     old_preset=(--sac q_layer_norm=false --sac max_alpha=2.0)
     for m in imp-hrl maple; do
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
         --tasks door --methods $m --seeds 8 --env-steps 150000 --out $W/door-$m-ln \
         >$W/door-$m-ln.log 2>&1 &
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
         --tasks door --methods $m --seeds 8 --env-steps 150000 "${old_preset[@]}" \
         --out $W/door-$m-old >$W/door-$m-old.log 2>&1 &
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
-        reproduce "${pc[@]}" --tasks lift --methods $m --seeds 6 --env-steps 1000000 \
-        --stop-at-success --time-limit $LONG_LIMIT --out $W/lift-$m-ln >$W/lift-$m-ln.log 2>&1 &
+      for frame in table world; do  # the primitives' frame (table: today's default)
+        XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
+          reproduce "${pc[@]}" --tasks lift --methods $m --seeds 6 --env-steps 1000000 \
+          --env primitive_frame=$frame --stop-at-success --time-limit $LONG_LIMIT \
+          --out $W/lift-$m-$frame >$W/lift-$m-$frame.log 2>&1 &
+      done
     done
     wait
     touch $W/ALL_DONE
