@@ -312,7 +312,12 @@ def recorded_env_overrides(cfg: dict) -> dict:
   Runs record their frame (``primitive_frame``); runs from before the frame existed (no
   entry) trained in the "world" frame, so they resume and evaluate in it.
   """
-  return {"primitive_frame": "world", **cfg.get("env_overrides", {})}
+  import envs_mjx
+
+  overrides = dict(cfg.get("env_overrides", {}))
+  if cfg.get("task") in envs_mjx.names():  # the table-top tasks (the toy has no frame)
+    overrides.setdefault("primitive_frame", "world")
+  return overrides
 
 
 def recorded_sac_config(cfg: dict) -> Any:

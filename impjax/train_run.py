@@ -117,7 +117,9 @@ def train_run(
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
     # The frame is recorded so that a later default cannot change what the run's policy means.
-    overrides = {"primitive_frame": env.config.primitive_frame, **run_cfg["env_overrides"]}
+    overrides = dict(run_cfg["env_overrides"])
+    if hasattr(env.config, "primitive_frame"):  # the table-top tasks (not the toy)
+      overrides.setdefault("primitive_frame", env.config.primitive_frame)
     run_cfg = {
       **run_cfg,
       "env_overrides": overrides,

@@ -93,7 +93,9 @@ def test_a_recorded_run_keeps_its_sac_settings_when_the_preset_changes(monkeypat
 def test_a_run_recorded_before_the_primitive_frame_evaluates_in_the_world_frame():
   """Runs record their primitive frame; config.json files without it were trained when the
   primitives' frame was the world's, so they resume and evaluate in that frame."""
-  assert checkpoint.recorded_env_overrides({"env_overrides": {}}) == {"primitive_frame": "world"}
-  assert checkpoint.recorded_env_overrides({}) == {"primitive_frame": "world"}
-  recorded = {"env_overrides": {"primitive_frame": "table", "beta": 2.0}}
+  old = {"task": "lift", "env_overrides": {}}
+  assert checkpoint.recorded_env_overrides(old) == {"primitive_frame": "world"}
+  assert checkpoint.recorded_env_overrides({"task": "door"}) == {"primitive_frame": "world"}
+  assert checkpoint.recorded_env_overrides({"task": "toy", "env_overrides": {}}) == {}  # no table
+  recorded = {"task": "lift", "env_overrides": {"primitive_frame": "table", "beta": 2.0}}
   assert checkpoint.recorded_env_overrides(recorded) == recorded["env_overrides"]

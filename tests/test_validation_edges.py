@@ -28,4 +28,6 @@ def test_a_run_with_every_option_at_an_edge_of_its_range(tmp_path, capsys):
   assert cli.main(argv) == 0, capsys.readouterr().err
   config = json.loads((out / "config.json").read_text())
   assert config["sac"]["discount"] == 1 and config["env_overrides"]["beta"] == 0
+  # The default primitive frame is recorded, so a later default cannot change the run.
+  assert config["env_overrides"]["primitive_frame"] == "table"
   assert (out / "checkpoints" / "1").is_dir()
