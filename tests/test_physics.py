@@ -107,6 +107,11 @@ def mjx_reach_rollout(physics_reach_env):
   return jax.device_get(s0), jax.device_get(traj)
 
 
+def _table_offset(s0) -> np.ndarray:
+  """The primitives' frame origin of the "table" frame: the reset's table height offset."""
+  return np.array([0.0, 0.0, float(s0.info["table_dz"])])
+
+
 def _c_reach_rollout(env, s0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   """The same primitive in MuJoCo C: mj_step1, torque law on C arrays, mj_step2."""
   cfg, ctrl = env.config, env.config.controller
@@ -146,7 +151,8 @@ def _c_reach_rollout(env, s0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   setpoint, _, start_yaw = ee()
   setpoint_yaw = start_yaw
   lim = cfg.primitives.position_limits
-  waypoint = np.clip(REACH_GOAL, lim[0], lim[1])
+  # The goal is in the primitives' frame, which rises with the table ("table" frame).
+  waypoint = np.clip(REACH_GOAL, lim[0], lim[1]) + _table_offset(s0)
   ee_traj, k_traj, sp_traj = [], [], []
   for _ in range(ROLLOUT_STEPS):
     # Setpoint interpolation toward the waypoint (bounded step), yaw held at the start yaw.
@@ -210,7 +216,7 @@ def test_impedance_rollout_matches_mujoco_c(physics_reach_env, mjx_reach_rollout
   np.testing.assert_allclose(sp_mjx, sp_c, atol=EE_TOL_M)
   np.testing.assert_allclose(k_mjx, k_c, atol=STIFFNESS_ATOL)
   # The rollout did something worth comparing: the arm reached the goal and K adapted.
-  assert np.linalg.norm(ee_c[-1] - REACH_GOAL) < 0.02
+  assert np.linalg.norm(ee_c[-1] - (REACH_GOAL + _table_offset(s0))) < 0.02
   assert np.linalg.norm(ee_c[0] - ee_c[-1]) > 0.1
   assert np.max(np.abs(k_c[-1] - k_c[0])) > 1.0
 
