@@ -262,9 +262,10 @@ def frame_label(run_dir: str) -> str:
   from impjax import checkpoint
 
   try:
-    return checkpoint.recorded_env_overrides(checkpoint.read_config(run_dir))["primitive_frame"]
+    cfg = checkpoint.read_config(run_dir)
   except (OSError, ValueError):
     return "n/a"
+  return checkpoint.recorded_env_overrides(cfg).get("primitive_frame", "n/a")
 
 
 def run_labels(run_dir: str) -> dict[str, str]:

@@ -86,9 +86,12 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert suite.sac_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "plain, cap 2"
   assert "| 0.90 | plain, cap 2 |" in suite.write_summary("cpu", str(tmp_path / "data"))
   # Its primitive frame: none recorded, so the world frame of the runs before the option.
+  assert suite.frame_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "n/a"  # no task
+  with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
+    json.dump({"task": "door", "sac": sac}, f)
   assert suite.frame_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "world"
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
-    json.dump({"sac": sac, "env_overrides": {"primitive_frame": "table"}}, f)
+    json.dump({"task": "door", "sac": sac, "env_overrides": {"primitive_frame": "table"}}, f)
   assert "| curve 95 % | table |" in suite.write_summary("cpu", str(tmp_path / "data"))
   # Another part of the suite exported later: the table keeps the earlier rows.
   capsys.readouterr()
