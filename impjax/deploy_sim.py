@@ -17,7 +17,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from envs_mjx import panda
+from envs_mjx import backend_c, panda
 from impjax.runtime import Command, RobotState, Runtime
 from impjax.runtime import control as np_control
 
@@ -95,10 +95,12 @@ class Scene:
     m = mujoco.MjModel.from_xml_path(os.path.join(ASSETS, f"{task}.xml"))
     m.opt.timestep = self.cfg.sim_dt
     m.opt.iterations, m.opt.ls_iterations = self.cfg.solver_iterations, self.cfg.ls_iterations
+    fields = ("geom_pos", "geom_friction", "body_pos", "body_quat")
+    # Without this the compiled table-top plane stays at 0.80 m whatever geom_pos says, so the
+    # randomised table height reached the observation (table_z) but not the physics.
+    backend_c.allow_frame_writes(m, fields)
     self.m, self.d = m, mujoco.MjData(m)
-    self.m0 = {
-      f: getattr(m, f).copy() for f in ("geom_pos", "geom_friction", "body_pos", "body_quat")
-    }
+    self.m0 = {f: getattr(m, f).copy() for f in fields}
     self.rng = np.random.default_rng(seed)
     self.site = m.site("grip_site").id
     self.hand = m.body("hand").id

@@ -32,6 +32,35 @@ def test_closed_loop_lift_runs(tmp_path):
   assert all(len(p) >= 1 for p in out["sample_primitives"])
 
 
+def test_the_scene_randomises_the_table_the_cube_rests_on(tmp_path):
+  """Each reset's table height reaches the physics, not only RobotState.table_z: the cube
+  settles at table_z + its half size on every draw. (MuJoCo C copies a plane at its body's
+  origin at compile time unless frame writes are allowed; the cube then sat at 0.82 m on every
+  table, and a policy trained in the table frame failed on the high tables.)"""
+  import sys
+
+  import mujoco
+
+  from envs_mjx.lift import CUBE_HALF
+  from impjax.runtime import format
+
+  sys.path.insert(0, os.path.dirname(__file__))
+  from test_runtime import _random_policy
+
+  cfg, _, params = _random_policy("lift")
+  export.export_policy(str(tmp_path), "lift", cfg, params)
+  scene = deploy_sim.Scene("lift", format.read_meta(str(tmp_path)), seed=3)
+  tables, rests = [], []
+  for _ in range(4):
+    scene.reset()
+    for _ in range(100):  # 0.5 s: the cube settles
+      mujoco.mj_step(scene.m, scene.d)
+    tables.append(scene.table_z)
+    rests.append(scene.d.xpos[scene.m.body("cube").id][2])
+  assert np.ptp(tables) > 0.01
+  np.testing.assert_allclose(np.array(rests) - np.array(tables), CUBE_HALF, atol=2e-3)
+
+
 @pytest.mark.parametrize("run", ["door-imp-hrl-s0", "lift-imp-hrl-s0"])
 def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, run):
   """A trained IMP-HRL policy, exported and run by the numpy runtime in MuJoCo C for 40
