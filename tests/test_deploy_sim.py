@@ -15,6 +15,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # policy params/, eval.json: `impjax eval` in MJX on 100 episodes), so the closed-loop check runs
 # everywhere, CI included.
 SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-ln")
+# The suite records trained with the primitives in the table frame (the runtime offsets them by
+# RobotState.table_z); the -ln records above trained in the world frame.
+TABLE_FRAME_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-tf")
 
 
 def test_closed_loop_lift_runs(tmp_path):
@@ -61,13 +64,20 @@ def test_the_scene_randomises_the_table_the_cube_rests_on(tmp_path):
   np.testing.assert_allclose(np.array(rests) - np.array(tables), CUBE_HALF, atol=2e-3)
 
 
-@pytest.mark.parametrize("run", ["door-imp-hrl-s0", "lift-imp-hrl-s0"])
-def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, run):
+@pytest.mark.parametrize(
+  "records, run",
+  [
+    (SUITE_RECORDS, "door-imp-hrl-s0"),
+    (SUITE_RECORDS, "lift-imp-hrl-s0"),
+    (TABLE_FRAME_RECORDS, "lift-imp-hrl-s0"),
+  ],
+)
+def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, records, run):
   """A trained IMP-HRL policy, exported and run by the numpy runtime in MuJoCo C for 40
   episodes, succeeds within 10 points of its MJX evaluation (the record's eval.json, 100
   episodes). 40, not 20: one episode is then 2.5 points, so a platform's float differences
   flipping one episode cannot decide the check."""
-  record = os.path.join(SUITE_RECORDS, run)
+  record = os.path.join(records, run)
   if not os.path.isdir(os.path.join(record, "params")):
     pytest.skip(f"{record} is not in this checkout")
   out = str(tmp_path / run)
