@@ -51,8 +51,8 @@ mkdir -p "$OUT"
 # optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
 # .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
 # also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
-# The tree is 37.0 MB since the suite records keep only the policy (2026-12-18: 1.6 MB each,
-# was 2.9 MB with the critics), so ~48.7 of 67.1 MB go with a call.
+# The tracked tree is 50 MB (2026-12-18, with the table-frame suite records), so ~62 of
+# 67.1 MB go with a call: export new records' policies only, and watch the total.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
     --target /tmp/site "${WHEELS:-.whl}"/*.whl >/dev/null 2>&1 || { echo "wheel install failed"; exit 3; }
