@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from envs_mjx import backend_c, panda
+from envs_mjx.base import NOMINAL_TABLE_Z
 from impjax.runtime import Command, RobotState, Runtime
 from impjax.runtime import control as np_control
 
@@ -122,8 +123,8 @@ class Scene:
     m, d, cfg, rng = self.m, self.d, self.cfg, self.rng
     for f, v in self.m0.items():
       getattr(m, f)[:] = v
-    self.table_z = 0.8 + rng.uniform(*cfg.table_height)
-    m.geom_pos[self.tables, 2] += self.table_z - 0.8
+    self.table_z = NOMINAL_TABLE_Z + rng.uniform(*cfg.table_height)
+    m.geom_pos[self.tables, 2] += self.table_z - NOMINAL_TABLE_Z
     m.geom_friction[self.tables[0], 0] = rng.uniform(*cfg.table_friction)
     mujoco.mj_resetData(m, d)
     d.qpos[self.arm_q] = panda.HOME_QPOS + rng.uniform(-cfg.init_qpos_noise, cfg.init_qpos_noise, 7)

@@ -287,13 +287,13 @@ class ScriptPolicy:
       self.index = np.zeros(batch, int)
     hold = encode(env, "atomic", np.zeros((batch, 3)), (150.0,) * 4, batch)
     actions = hold.copy()
+    origin = primitive_origins(env, states)
     for k in np.unique(self.index[needs]):
       if k >= len(self.script):
         continue
       call = self.script[k]
       params = call.params(env, states) if call.params is not None else None
       sel = needs & (self.index == k)
-      origin = primitive_origins(env, states)
       actions[sel] = encode(env, call.primitive, params, call.stiffness, batch, origin)[sel]
     self.index = self.index + needs
     return actions
