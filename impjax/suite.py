@@ -112,14 +112,21 @@ def time_to_target(rows: list[dict], target: float = TARGET) -> tuple[float | No
   )
 
 
-def finished(run_dir: str) -> bool:
-  """Whether the suite trained and evaluated ``run_dir``: its eval.json is the suite's (with the
-  training figures), not one a plain ``impjax eval`` wrote into a run still in training."""
+def finished_result(run_dir: str) -> dict[str, Any] | None:
+  """The suite's eval.json of ``run_dir`` (with the training figures) if the suite trained and
+  evaluated it; None otherwise, also for one a plain ``impjax eval`` wrote into a run still in
+  training."""
   try:
     with open(os.path.join(run_dir, "eval.json")) as f:
-      return "env_steps_trained" in json.load(f)
+      result = json.load(f)
   except (OSError, ValueError):
-    return False
+    return None
+  return result if "env_steps_trained" in result else None
+
+
+def finished(run_dir: str) -> bool:
+  """Whether the suite trained and evaluated ``run_dir`` (`finished_result`)."""
+  return finished_result(run_dir) is not None
 
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
@@ -239,15 +246,10 @@ def stop_label(result: dict[str, Any]) -> str:
   return label
 
 
-def sac_label(run_dir: str) -> str:
-  """'LayerNorm, no cap' / 'plain, cap 2': the critics and temperature cap a run folder's
-  config.json recorded (the suite's records span a change of the `cpu` preset)."""
-  from impjax import checkpoint
-
-  try:
-    sac = checkpoint.read_config(run_dir).get("sac") or {}
-  except (OSError, ValueError):
-    return "n/a"
+def sac_label(cfg: dict[str, Any]) -> str:
+  """'LayerNorm, no cap' / 'plain, cap 2': the critics and temperature cap a run's config.json
+  recorded (the suite's records span a change of the `cpu` preset)."""
+  sac = cfg.get("sac") or {}
   if "q_layer_norm" not in sac:
     return "n/a"
   cap = sac.get("max_alpha")
@@ -256,21 +258,23 @@ def sac_label(run_dir: str) -> str:
   )
 
 
-def frame_label(run_dir: str) -> str:
-  """'table' / 'world': the primitive frame a run folder trained in (records before the frame
-  was recorded trained in 'world')."""
+def frame_label(cfg: dict[str, Any]) -> str:
+  """'table' / 'world': the primitive frame a run's config.json says it trained in (records
+  before the frame was recorded trained in 'world')."""
+  from impjax import checkpoint
+
+  return checkpoint.recorded_env_overrides(cfg).get("primitive_frame", "n/a")
+
+
+def run_labels(run_dir: str) -> dict[str, str]:
+  """The summary's per-run set-up labels, from one read of the run folder's config.json."""
   from impjax import checkpoint
 
   try:
     cfg = checkpoint.read_config(run_dir)
   except (OSError, ValueError):
-    return "n/a"
-  return checkpoint.recorded_env_overrides(cfg).get("primitive_frame", "n/a")
-
-
-def run_labels(run_dir: str) -> dict[str, str]:
-  """The summary's per-run set-up labels, read from the run folder's config.json."""
-  return {"sac_label": sac_label(run_dir), "frame_label": frame_label(run_dir)}
+    return {"sac_label": "n/a", "frame_label": "n/a"}
+  return {"sac_label": sac_label(cfg), "frame_label": frame_label(cfg)}
 
 
 def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]:
@@ -354,9 +358,8 @@ def run_suite(
     run_dir = os.path.join(out, run.name)
     if run.name in failed:
       continue
-    if finished(run_dir):
-      with open(os.path.join(run_dir, "eval.json")) as f:
-        result = json.load(f)
+    result = finished_result(run_dir)
+    if result is not None:
       print(f"[{i + 1}/{len(runs)}] {run.name}: done ({100 * result['success_rate']:.0f} %)")
     else:
       print(f"[{i + 1}/{len(runs)}] {run.name}: training in {run_dir}", flush=True)

@@ -83,13 +83,13 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   sac = {"q_layer_norm": False, "max_alpha": 2.0}
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
     json.dump({"sac": sac}, f)
-  assert suite.sac_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "plain, cap 2"
+  assert suite.run_labels(str(tmp_path / "data" / "door-imp-hrl-s1"))["sac_label"] == "plain, cap 2"
   assert "| 0.90 | plain, cap 2 |" in suite.write_summary("cpu", str(tmp_path / "data"))
   # Its primitive frame: none recorded, so the world frame of the runs before the option.
-  assert suite.frame_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "n/a"  # no task
+  assert suite.frame_label({"sac": sac}) == "n/a"  # no task
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
     json.dump({"task": "door", "sac": sac}, f)
-  assert suite.frame_label(str(tmp_path / "data" / "door-imp-hrl-s1")) == "world"
+  assert suite.run_labels(str(tmp_path / "data" / "door-imp-hrl-s1"))["frame_label"] == "world"
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
     json.dump({"task": "door", "sac": sac, "env_overrides": {"primitive_frame": "table"}}, f)
   assert "| curve 95 % | table |" in suite.write_summary("cpu", str(tmp_path / "data"))
@@ -111,7 +111,7 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   plain = tmp_path / "runs" / "lift-maple-s1"
   plain.mkdir()
   (plain / "eval.json").write_text(json.dumps({"success_rate": 0.7}))
-  assert not suite.finished(str(plain)) and suite.finished(
+  assert suite.finished_result(str(plain)) is None and suite.finished(
     str(tmp_path / "runs" / "door-imp-hrl-s0")
   )
   rule = {"success": 0.95, "patience": 2, "confirm_evals": 3}
