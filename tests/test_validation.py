@@ -112,6 +112,15 @@ def test_edges_of_the_ranges_are_valid():
   sac_config.get_config(max_grad_norm=None, target_entropy_p=None, entropy_schedule_env_steps=0)
 
 
+def test_overrides_read_back_from_config_json_make_the_same_frozen_config():
+  # config.json gives tuple options back as lists: the config must not depend on that.
+  as_tuples = {"table_height": (-0.01, 0.01), "grasp_push_xyz_bounds": ((0, 0, 0.8), (0, 0, 1))}
+  as_lists = json.loads(json.dumps(as_tuples))
+  a, b = envs_mjx.default_config("lift", **as_tuples), envs_mjx.default_config("lift", **as_lists)
+  assert a == b and hash(a) == hash(b)
+  assert b.primitives.grasp_push_xyz_bounds == ((0, 0, 0.8), (0, 0, 1))
+
+
 # ---- the property test: bad values for every option of every verb ----------------------------
 
 TEXT = st.sampled_from(["abc", "", "one", "1,2", "True", "none", "0x10", "1e"])
