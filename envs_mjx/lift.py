@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from envs_mjx import physics
-from envs_mjx.base import PandaPrimitiveEnv, TaskConfig
+from envs_mjx.base import NOMINAL_TABLE_Z, PandaPrimitiveEnv, TaskConfig
 from impjax.primitives import PrimitiveConfig
 
 CUBE_HALF = 0.02
@@ -23,6 +23,19 @@ LIFT_SUCCESS = 0.20
 LIFT_WEIGHT = 0.25  # shaping for height while grasped, below the success height
 REACH_KP_HEIGHT = 0.28  # reach keypoint above the table (m): its box clears the success height
 SUCCESS_VALUE = 2.75  # the reward on success before normalisation (shaped terms <= 1.5)
+# The grasp's height range (the EE site, at the pads' centre; table frame) for this Panda's
+# pads, 2.4 cm tall: from the fingertips 3 mm above the table to the pads overlapping a resting
+# cube by half their height. MAPLE's 0.80-0.85 m reaches from the fingertips pressing the table
+# (grasps there close late) to pads 2 mm over the cube's top; the learnt IMP-HRL grasps aimed at
+# its top (2.1 +- 1.1 cm above the cube's centre) and one reach in five from them dropped the
+# cube, while scripted grasps hold anywhere from -1 to +2.5 cm
+# (docs/data/cpu-2026-12-18/grasp-drops/).
+PAD_HALF_HEIGHT = 0.012  # envs_mjx/panda.xml, left_pad/right_pad
+GRASP_Z = (
+  round(NOMINAL_TABLE_Z + PAD_HALF_HEIGHT + 0.003, 4),
+  round(NOMINAL_TABLE_Z + 2 * CUBE_HALF, 4),
+)
+MAPLE_GRASP_BOUNDS = ((-0.30, -0.30, 0.80), (0.15, 0.30, 0.85))  # before 2026-12-18, session 15
 
 
 def lift_reward(distance: jax.Array, grasped: jax.Array, lift: jax.Array) -> jax.Array:
@@ -41,7 +54,10 @@ def default_config() -> TaskConfig:
   return TaskConfig(
     skills=("atomic", "reach", "grasp", "push", "open"),
     # Reach must get the cube 0.20 m up, above MAPLE's 0.95 m ceiling.
-    primitives=PrimitiveConfig(xyz_bounds=((-0.30, -0.30, 0.80), (0.15, 0.30, 1.10))),
+    primitives=PrimitiveConfig(
+      xyz_bounds=((-0.30, -0.30, 0.80), (0.15, 0.30, 1.10)),
+      grasp_push_xyz_bounds=((-0.30, -0.30, GRASP_Z[0]), (0.15, 0.30, GRASP_Z[1])),
+    ),
   )
 
 

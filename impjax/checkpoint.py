@@ -307,16 +307,21 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
 
 
 def recorded_env_overrides(cfg: dict) -> dict:
-  """The env overrides of a run folder's config.json, with the primitive frame it trained in.
+  """The env overrides of a run folder's config.json, with the primitive frame and grasp
+  range it trained with.
 
-  Runs record their frame (``primitive_frame``); runs from before the frame existed (no
-  entry) trained in the "world" frame, so they resume and evaluate in it.
+  Runs record their frame (``primitive_frame``) and grasp range (``grasp_push_xyz_bounds``).
+  Runs from before the frame existed (no entry) trained in the "world" frame, and Lift runs
+  from before its own grasp range with MAPLE's, so they resume and evaluate with those.
   """
   import envs_mjx
+  from envs_mjx import lift
 
   overrides = dict(cfg.get("env_overrides", {}))
   if cfg.get("task") in envs_mjx.names():  # the table-top tasks (the toy has no frame)
     overrides.setdefault("primitive_frame", "world")
+  if cfg.get("task") == "lift":
+    overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
   return overrides
 
 

@@ -116,10 +116,13 @@ def train_run(
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
-    # The frame is recorded so that a later default cannot change what the run's policy means.
+    # The frame and the grasp range are recorded so that a later default cannot change what
+    # the run's policy means.
     overrides = dict(run_cfg["env_overrides"])
     if hasattr(env.config, "primitive_frame"):  # the table-top tasks (not the toy)
       overrides.setdefault("primitive_frame", env.config.primitive_frame)
+      bounds = env.config.primitives.grasp_push_xyz_bounds
+      overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
     run_cfg = {
       **run_cfg,
       "env_overrides": overrides,

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+import envs_mjx
 from impjax import checkpoint
 
 
@@ -94,8 +95,22 @@ def test_a_run_recorded_before_the_primitive_frame_evaluates_in_the_world_frame(
   """Runs record their primitive frame; config.json files without it were trained when the
   primitives' frame was the world's, so they resume and evaluate in that frame."""
   old = {"task": "lift", "env_overrides": {}}
-  assert checkpoint.recorded_env_overrides(old) == {"primitive_frame": "world"}
+  assert checkpoint.recorded_env_overrides(old)["primitive_frame"] == "world"
   assert checkpoint.recorded_env_overrides({"task": "door"}) == {"primitive_frame": "world"}
   assert checkpoint.recorded_env_overrides({"task": "toy", "env_overrides": {}}) == {}  # no table
-  recorded = {"task": "lift", "env_overrides": {"primitive_frame": "table", "beta": 2.0}}
+  recorded = {"task": "door", "env_overrides": {"primitive_frame": "table", "beta": 2.0}}
   assert checkpoint.recorded_env_overrides(recorded) == recorded["env_overrides"]
+
+
+def test_a_lift_run_recorded_before_its_grasp_range_evaluates_with_maples():
+  """Lift runs record their grasp range; config.json files without it trained with MAPLE's
+  0.80-0.85 m, so they resume and evaluate with it (the other tasks' ranges never changed)."""
+  old = {"task": "lift", "env_overrides": {"primitive_frame": "table"}}
+  maple = [[-0.30, -0.30, 0.80], [0.15, 0.30, 0.85]]
+  assert checkpoint.recorded_env_overrides(old)["grasp_push_xyz_bounds"] == maple
+  cfg = envs_mjx.default_config("lift", **checkpoint.recorded_env_overrides(old))
+  assert cfg.primitives.grasp_push_xyz_bounds == ((-0.30, -0.30, 0.80), (0.15, 0.30, 0.85))
+  assert "grasp_push_xyz_bounds" not in checkpoint.recorded_env_overrides({"task": "door"})
+  bounds = [[0, 0, 0.82], [0, 0, 0.83]]
+  new = {"task": "lift", "env_overrides": {"grasp_push_xyz_bounds": bounds}}
+  assert checkpoint.recorded_env_overrides(new)["grasp_push_xyz_bounds"] == bounds

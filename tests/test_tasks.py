@@ -287,6 +287,24 @@ def test_wipe_lower_kz_gives_lower_force():
   assert soft.mean() < 0.7 * stiff.mean(), (soft.mean(), stiff.mean())
 
 
+def test_lift_grasp_range_keeps_the_pads_between_table_and_cube_top():
+  """The grasp's height range, from the MJCF alone (MuJoCo C): at its bottom the fingertips
+  clear the table; at its top the pads still overlap a resting cube by half their height.
+  MAPLE's 0.80-0.85 m (fingertips 1.2 cm into the table; pads 2 mm over the cube's top at
+  0.85) fails both."""
+  m = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, "lift.xml"))
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)  # the home pose: the hand points down
+  site_z = d.site("grip_site").xpos[2]
+  pad_half = m.geom("left_pad").size[2]
+  pad_low = min(d.geom(g).xpos[2] - site_z for g in ("left_pad", "right_pad")) - pad_half
+  table = d.geom("table_top").xpos[2]
+  cube_top = table + 2 * m.geom("cube").size[2]
+  low, high = envs_mjx.default_config("lift").primitives.grasp_push_xyz_bounds
+  assert low[2] + pad_low >= table + 0.002  # fingertips above the table
+  assert cube_top - (high[2] + pad_low) >= pad_half - 1e-9  # half the pads on the cube
+
+
 def test_wipe_robot_is_the_panda_arm():
   """panda_wipe.xml copies panda.xml's arm; only the hand differs."""
   lift = mujoco.MjModel.from_xml_path(os.path.join(ASSET_DIR, "scene.xml"))
