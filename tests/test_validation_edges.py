@@ -31,6 +31,6 @@ def test_a_run_with_every_option_at_an_edge_of_its_range(tmp_path, capsys):
   assert config["sac"]["discount"] == 1 and config["env_overrides"]["beta"] == 0
   # The default primitive frame is recorded, so a later default cannot change the run.
   assert config["env_overrides"]["primitive_frame"] == "table"
-  low, high = envs_mjx.default_config("lift").primitives.grasp_push_xyz_bounds
+  low, high = envs_mjx.default_config(config["task"]).primitives.grasp_push_xyz_bounds
   assert config["env_overrides"]["grasp_push_xyz_bounds"] == [list(low), list(high)]
   assert (out / "checkpoints" / "1").is_dir()
