@@ -29,7 +29,9 @@ SUCCESS_VALUE = 2.75  # the reward on success before normalisation (shaped terms
 # (grasps there close late) to pads 2 mm over the cube's top; the learnt IMP-HRL grasps aimed at
 # its top (2.1 +- 1.1 cm above the cube's centre) and one reach in five from them dropped the
 # cube, while scripted grasps hold anywhere from -1 to +2.5 cm
-# (docs/data/cpu-2026-12-18/grasp-drops/).
+# (docs/data/cpu-2026-12-18/grasp-drops/). With this range, seed 0 reached 90 % at 75,776 env
+# steps with both methods (IMP-HRL 95 %, f_comp 0.98; MAPLE 100 %, 1.00 on 100 episodes),
+# where MAPLE's range gave IMP-HRL 96 % at f_comp 0.64 and left MAPLE below 90 % at 246k.
 PAD_HALF_HEIGHT = 0.012  # envs_mjx/panda.xml, left_pad/right_pad
 GRASP_Z = (
   round(NOMINAL_TABLE_Z + PAD_HALF_HEIGHT + 0.003, 4),
