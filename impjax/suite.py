@@ -212,8 +212,8 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   lines = [
     "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
     "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap | stop "
-    "| primitive frame |",
-    "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
+    "| primitive frame | grasp z (m) |",
+    "|---|---:|---:|---:|---:|---:|---:|---|---|---|---|",
   ]
   for r in results:
     force = (
@@ -228,7 +228,8 @@ def summary_table(results: list[dict[str, Any]]) -> str:
       f"| {_fmt(r['seconds_to_90'], ' s', 'not reached')} | {_fmt(r['env_steps_trained'])} "
       f"| {100 * r['success_rate']:.0f} % | {force} "
       f"| {comp:.2f} |".replace("nan", "n/a")
-      + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} | {r.get('frame_label', 'n/a')} |"
+      + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} | {r.get('frame_label', 'n/a')} "
+      f"| {r.get('grasp_label', 'n/a')} |"
     )
   return "\n".join(lines) + "\n"
 
@@ -266,6 +267,16 @@ def frame_label(cfg: dict[str, Any]) -> str:
   return checkpoint.recorded_env_overrides(cfg).get("primitive_frame", "n/a")
 
 
+def grasp_label(cfg: dict[str, Any]) -> str:
+  """'0.815-0.84': the grasp range's heights a run's config.json says it trained with (Lift
+  records before it was recorded: MAPLE's 0.8-0.85); 'default' where nothing says (the other
+  tasks' records before it was recorded, whose range never changed)."""
+  from impjax import checkpoint
+
+  bounds = checkpoint.recorded_env_overrides(cfg).get("grasp_push_xyz_bounds")
+  return "default" if bounds is None else f"{bounds[0][2]:g}-{bounds[1][2]:g}"
+
+
 def run_labels(run_dir: str) -> dict[str, str]:
   """The summary's per-run set-up labels, from one read of the run folder's config.json."""
   from impjax import checkpoint
@@ -273,8 +284,12 @@ def run_labels(run_dir: str) -> dict[str, str]:
   try:
     cfg = checkpoint.read_config(run_dir)
   except (OSError, ValueError):
-    return {"sac_label": "n/a", "frame_label": "n/a"}
-  return {"sac_label": sac_label(cfg), "frame_label": frame_label(cfg)}
+    return {"sac_label": "n/a", "frame_label": "n/a", "grasp_label": "n/a"}
+  return {
+    "sac_label": sac_label(cfg),
+    "frame_label": frame_label(cfg),
+    "grasp_label": grasp_label(cfg),
+  }
 
 
 def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]:

@@ -18,6 +18,7 @@ SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-ln")
 # The suite records trained with the primitives in the table frame (the runtime offsets them by
 # RobotState.table_z); the -ln records above trained in the world frame.
 TABLE_FRAME_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-tf")
+MAPLE_GRASP_RANGE_RECORDS = os.path.join(ROOT, "docs", "data", "cpu-2026-12-18", "grasp-drops")
 
 
 def test_closed_loop_lift_runs(tmp_path):
@@ -69,7 +70,8 @@ def test_the_scene_randomises_the_table_the_cube_rests_on(tmp_path):
   [
     (SUITE_RECORDS, "door-imp-hrl-s0"),
     (SUITE_RECORDS, "lift-imp-hrl-s0"),
-    (TABLE_FRAME_RECORDS, "lift-imp-hrl-s0"),
+    (TABLE_FRAME_RECORDS, "lift-imp-hrl-s0"),  # Lift's grasp range for the pads
+    (MAPLE_GRASP_RANGE_RECORDS, "maple-range-lift-imp-hrl-s0"),  # table frame, MAPLE's range
   ],
 )
 def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, records, run):

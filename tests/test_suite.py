@@ -92,7 +92,13 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert suite.run_labels(str(tmp_path / "data" / "door-imp-hrl-s1"))["frame_label"] == "world"
   with open(tmp_path / "data" / "door-imp-hrl-s1" / "config.json", "w") as f:
     json.dump({"task": "door", "sac": sac, "env_overrides": {"primitive_frame": "table"}}, f)
-  assert "| curve 95 % | table |" in suite.write_summary("cpu", str(tmp_path / "data"))
+  assert "| curve 95 % | table | default |" in suite.write_summary("cpu", str(tmp_path / "data"))
+  # The grasp range: Lift records before it was recorded trained with MAPLE's.
+  assert suite.grasp_label({"task": "lift"}) == "0.8-0.85"
+  bounds = [[-0.3, -0.3, 0.815], [0.15, 0.3, 0.84]]
+  assert suite.grasp_label(
+    {"task": "lift", "env_overrides": {"grasp_push_xyz_bounds": bounds}}
+  ) == ("0.815-0.84")
   # Another part of the suite exported later: the table keeps the earlier rows.
   capsys.readouterr()
   assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
