@@ -29,6 +29,17 @@ def _error(msg: str) -> int:
   return 2
 
 
+def _with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
+  """A new run's env overrides plus the defaults it records: the primitive frame and the grasp
+  range, so that a later default cannot change what the run's policy means."""
+  overrides = dict(overrides)
+  if hasattr(env_config, "primitive_frame"):  # the table-top tasks (not the toy)
+    overrides.setdefault("primitive_frame", env_config.primitive_frame)
+    bounds = env_config.primitives.grasp_push_xyz_bounds
+    overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
+  return overrides
+
+
 def build_configs(run_cfg: dict) -> tuple[Any, Any]:
   """(TaskConfig, SACConfig) of a run's settings, checked; builds no env and starts no JAX."""
   import envs_mjx
@@ -116,16 +127,9 @@ def train_run(
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
-    # The frame and the grasp range are recorded so that a later default cannot change what
-    # the run's policy means.
-    overrides = dict(run_cfg["env_overrides"])
-    if hasattr(env.config, "primitive_frame"):  # the table-top tasks (not the toy)
-      overrides.setdefault("primitive_frame", env.config.primitive_frame)
-      bounds = env.config.primitives.grasp_push_xyz_bounds
-      overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
     run_cfg = {
       **run_cfg,
-      "env_overrides": overrides,
+      "env_overrides": _with_recorded_defaults(run_cfg["env_overrides"], env.config),
       "sac": dataclasses.asdict(sac),
       "device": str(jax.devices()[0]),
     }
