@@ -31,7 +31,7 @@
 #                  settings) with many seeds as replicas: Door x IMP-HRL/MAPLE x (LayerNorm
 #                  critics, no cap: today's preset | plain critics, max_alpha=2: the old one),
 #                  8 seeds each, 150k env steps; Lift x IMP-HRL/MAPLE (today's preset) x the
-#                  primitives' frame (table: today's default | world: before 2026-12-18), 6
+#                  grasp range (pads: today's default | maple: before session 15), 6
 #                  seeds, LONG_LIMIT s. Eight reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
@@ -51,7 +51,7 @@ mkdir -p "$OUT"
 # optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
 # .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
 # also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
-# The tracked tree is 50 MB (2026-12-18, with the table-frame suite records), so ~62 of
+# The tracked tree is 38 MB (2026-12-18, session 15: the first suite's params left it), so ~50 of
 # 67.1 MB go with a call: export new records' policies only, and watch the total.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -125,11 +125,14 @@ case $PIECE in
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
         --tasks door --methods $m --seeds 8 --env-steps 150000 "${old_preset[@]}" \
         --out $W/door-$m-old >$W/door-$m-old.log 2>&1 &
-      for frame in table world; do  # the primitives' frame (table: today's default)
+      # Lift's grasp range: the pads' (today's default) | MAPLE's (before session 15).
+      for range in pads maple; do
+        grasp=()
+        [ $range = maple ] && grasp=(--env 'grasp_push_xyz_bounds=[[-0.3,-0.3,0.8],[0.15,0.3,0.85]]')
         XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
           reproduce "${pc[@]}" --tasks lift --methods $m --seeds 6 --env-steps 1000000 \
-          --env primitive_frame=$frame --stop-at-success --time-limit $LONG_LIMIT \
-          --out $W/lift-$m-$frame >$W/lift-$m-$frame.log 2>&1 &
+          "${grasp[@]}" --stop-at-success --time-limit $LONG_LIMIT \
+          --out $W/lift-$m-$range >$W/lift-$m-$range.log 2>&1 &
       done
     done
     wait
