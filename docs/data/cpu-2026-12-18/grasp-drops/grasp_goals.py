@@ -1,7 +1,8 @@
 """Grasp calls in a trace.py output (``python grasp_goals.py OUT.npz [--fixed-k]``): the goal's
 height above the cube centre (z parameter, table frame) against where the EE site ended, the
-initial stiffness the call asked for (IMP-HRL; ``--fixed-k``: MAPLE's fixed 150 N/m) and
-whether the cube was held at the call's end. Only calls started without the cube in hand."""
+initial stiffness the call asked for (mass-normalised, 1/s^2; ``--fixed-k``: MAPLE's fixed
+150) and whether the cube was held at the call's end. Only calls started without the cube in
+hand."""
 
 import sys
 
@@ -30,7 +31,7 @@ print(f"grasp calls started without the cube: {len(r)}, held at their end {r[:, 
 print(
   f"goal above the cube centre {100 * r[:, 0].mean():.1f} +- {100 * r[:, 0].std():.1f} cm, EE site "
   f"at the end {100 * r[:, 1].mean():.1f} +- {100 * r[:, 1].std():.1f} cm, Kz {r[:, 4].mean():.0f}"
-  f" +- {r[:, 4].std():.0f} N/m"
+  f" +- {r[:, 4].std():.0f} 1/s^2"
 )
 for lo, hi in [(-1, 0.0), (0.0, 0.01), (0.01, 0.02), (0.02, 0.025), (0.025, 0.03), (0.03, 1)]:
   m = (r[:, 0] >= lo) & (r[:, 0] < hi)
