@@ -66,6 +66,10 @@ class TaskConfig:
   aff_scale: float = 10.0  # lambda
   stiffness_aff_scale: float = 1.0  # lambda_K
   coupling_weight: float = affordance.COUPLING_WEIGHT  # w: compliance bonus a_pos (1 + w a_K)
+  # The stiffness term on primitives no keypoint scores (atomic, gripper, Door's reach), as
+  # 1 - w (1 - a_K): off, those calls score 1 at any stiffness, and they make the episodes' max
+  # forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
+  couple_unscored: bool = False
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
@@ -127,6 +131,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "aff_scale": v.NON_NEGATIVE,
   "stiffness_aff_scale": v.NON_NEGATIVE,
   "coupling_weight": v.PROBABILITY,
+  "couple_unscored": v.BOOL,
   "skills": v.sequence_of(v.STRING, non_empty=True),
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),
@@ -467,10 +472,15 @@ class PandaPrimitiveEnv:
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
       a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight)
+      unscored = (
+        affordance.unscored_coupled_affordance(a_k, cfg.coupling_weight)
+        if cfg.couple_unscored
+        else jnp.ones(())
+      )
     else:
-      a = a_pos
+      a, unscored = a_pos, jnp.ones(())
     exempt = jnp.isin(prim_id, jnp.asarray(self._aff_exempt))
-    return jnp.where(exempt, 1.0, a)
+    return jnp.where(exempt, unscored, a)
 
   # ---- stepping -------------------------------------------------------------------------------
   def control_step(

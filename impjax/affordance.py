@@ -58,6 +58,17 @@ def coupled_affordance(
   return a_pos * (1.0 + weight * a_stiff)
 
 
+def unscored_coupled_affordance(a_stiff: jax.Array, weight: float = COUPLING_WEIGHT) -> jax.Array:
+  """``1 - w (1 - a_K)``: the stiffness term for a primitive no keypoint scores (atomic, gripper,
+  Door's reach), where MAPLE's affordance is 1.
+
+  Never above 1, so repeating such calls earns nothing (a bonus there would pay every one-step
+  atomic call); a stiff call costs up to ``15 w tanh(lambda_K)`` (1.14 at w = 0.1), the same
+  spread over stiffness as the bonus of a placed primitive.
+  """
+  return 1.0 - weight * (1.0 - a_stiff)
+
+
 def affordance_penalty(affordance: jax.Array, factor: float = 15.0) -> jax.Array:
   """The reward term ``-factor * (1 - a)`` (MAPLE's ``aff_penalty_fac``)."""
   return -factor * (1.0 - affordance)

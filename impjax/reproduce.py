@@ -178,6 +178,7 @@ class _Plan(NamedTuple):
 def run(args: argparse.Namespace) -> int:
   if args.suite is not None:
     from impjax import suite
+    from impjax.cli_args import parse_overrides
 
     if args.suite not in suite.SUITES:
       return _error(f"unknown suite {args.suite!r}; valid suites: {', '.join(suite.SUITES)}")
@@ -189,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         args.suite_only,
         progress=not args.no_progress,
         jobs=args.jobs,
+        env_overrides=parse_overrides(args.env, "env"),
       )
     except ValueError as e:
       return _error(str(e))

@@ -60,6 +60,9 @@ class SuiteRun:
   # policy at 90 % passes both about 1 eval in 200, one at 95 % about 1 in 4 (binomial). Since
   # session 13; the Door records and Lift's s0/s1 records of session 12 stopped without it.
   stop_confirm_evals: int = 3
+  # Env overrides of an ablation of the suite (`reproduce --suite cpu --env KEY=VALUE`): the
+  # same runs, recorded in config.json, so a resume keeps them.
+  env_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
 
   @property
   def name(self) -> str:
@@ -94,7 +97,7 @@ def run_config(run: SuiteRun) -> dict[str, Any]:
     eval_every=None,
     eval_every_steps=None,
     eval_envs=CURVE_EPISODES,
-    env_overrides={},
+    env_overrides=dict(run.env_overrides),
     sac_overrides=dict(run.sac_overrides),
   )
 
@@ -129,6 +132,18 @@ def finished(run_dir: str) -> bool:
   return finished_result(run_dir) is not None
 
 
+# Env overrides every new run records (train_run._with_recorded_defaults), asked for or not.
+RECORDED_DEFAULT_KEYS = ("primitive_frame", "grasp_push_xyz_bounds")
+
+
+def same_variant(recorded: dict[str, Any], requested: dict[str, Any]) -> bool:
+  """Whether a run folder's recorded env overrides are the suite variant's `requested` ones
+  (compared as JSON: config.json gives tuples back as lists)."""
+  same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+  extra = set(recorded) - set(requested) - set(RECORDED_DEFAULT_KEYS)
+  return not extra and all(k in recorded and same(recorded[k], v) for k, v in requested.items())
+
+
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
   """Trains (or resumes) one suite run, then evaluates it; returns the eval.json contents."""
   from impjax import checkpoint, eval_cli, train_run
@@ -141,6 +156,11 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     cfg = run_config(run)
   else:
     cfg = checkpoint.read_config(run_dir)
+    if not same_variant(cfg.get("env_overrides", {}), run.env_overrides):
+      raise ValueError(
+        f"{run_dir} was started with env overrides {cfg.get('env_overrides')}, not "
+        f"{dict(run.env_overrides) or 'none'}: give this variant its own --out"
+      )
   rows = logged_rows(run_dir)
   done_training = rows and (
     rows[-1].get("training/stopped_early") or rows[-1].get("training/env_steps", 0) >= run.env_steps
@@ -296,6 +316,8 @@ def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]
   """The command line of one `--jobs` worker: this suite's `run` alone, in its own process."""
   argv = [sys.executable, "-m", "impjax.cli", "reproduce", "--suite", name]
   argv += ["--suite-only", run.name, "--out", out]
+  for key, value in run.env_overrides.items():
+    argv += ["--env", f"{key}={json.dumps(value)}"]
   return argv + ([] if progress else ["--no-progress"])
 
 
@@ -356,15 +378,23 @@ def run_suite(
   progress: bool = True,
   jobs: int = 1,
   poll_s: float = 5.0,
+  env_overrides: dict[str, Any] | None = None,
 ) -> int:
   """Runs (or continues) suite `name`; `only` filters runs by name prefix (e.g. 'door');
-  `jobs` > 1 trains that many runs at once in worker processes (`run_jobs`)."""
+  `jobs` > 1 trains that many runs at once in worker processes (`run_jobs`); `env_overrides`
+  runs the suite's ablation with those env settings (give it its own `out`)."""
   if name not in SUITES:
     raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}")
   if not (isinstance(jobs, int) and jobs >= 1):
     raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
   out = out or os.path.join("runs", f"suite-{name}")
   runs = [r for r in SUITES[name] if only is None or r.name.startswith(only)]
+  if env_overrides:
+    import envs_mjx
+
+    for task in {r.task for r in runs}:
+      envs_mjx.default_config(task, **env_overrides)  # a bad key or value fails here
+    runs = [dataclasses.replace(r, env_overrides=dict(env_overrides)) for r in runs]
   if not runs:
     raise ValueError(f"no run of suite {name!r} starts with {only!r}")
   failed = run_jobs(name, runs, out, jobs, progress, poll_s=poll_s) if jobs > 1 else []

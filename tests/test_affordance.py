@@ -84,6 +84,17 @@ def test_coupling_meets_the_spec_requirements():
   assert float(penalty[2].max() - penalty[2].min()) < 0.2
 
 
+def test_unscored_coupling_formula():
+  u = lambda k, w=0.1: float(affordance.unscored_coupled_affordance(jnp.float32(k), w))
+  assert u(1.0) == pytest.approx(1.0)  # compliant: MAPLE's 1, no bonus to farm
+  assert u(1 - math.tanh(1.0)) == pytest.approx(1 - 0.1 * math.tanh(1.0))  # at k_max
+  assert u(0.5, w=0.3) == pytest.approx(0.85)
+  # The stiffness spread equals the scored primitives' bonus spread (same gradient in K).
+  spread = u(1.0) - u(0.2)
+  bonus = float(affordance.coupled_affordance(1.0, 1.0) - affordance.coupled_affordance(1.0, 0.2))
+  assert spread == pytest.approx(bonus)
+
+
 def test_penalty():
   assert float(affordance.affordance_penalty(jnp.float32(0.25))) == pytest.approx(-11.25)
 

@@ -183,3 +183,33 @@ def test_jobs_run_at_most_n_workers_and_report_failures(tmp_path, monkeypatch, c
   assert printed.count("| door-") == 5
   with pytest.raises(ValueError, match="--jobs must be a positive integer"):
     suite.run_suite("cpu", str(tmp_path / "r3"), jobs=0)
+
+
+def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, monkeypatch):
+  """`reproduce --suite cpu --env couple_unscored=true`: every run and worker gets the
+  override, a folder started with other overrides is not resumed into it, and bad keys fail
+  before any training."""
+  seen, fake = [], _fake_train([])
+
+  def train(run, run_dir, progress=True):
+    seen.append(run)
+    return fake(run, run_dir, progress)
+
+  monkeypatch.setattr(suite, "train_and_evaluate", train)
+  assert suite.run_suite("cpu", str(tmp_path), only="door-imp-hrl-s0", progress=False,
+                         env_overrides={"couple_unscored": True}) == 0  # fmt: skip
+  assert seen and seen[0].env_overrides == {"couple_unscored": True}
+  assert suite.run_config(seen[0])["env_overrides"] == {"couple_unscored": True}
+  argv = suite.job_command("cpu", seen[0], "out", progress=False)
+  assert argv[argv.index("--env") : argv.index("--env") + 2] == ["--env", "couple_unscored=true"]
+  with pytest.raises(ValueError, match="unknown env option 'couple_unscord'"):
+    suite.run_suite("cpu", str(tmp_path), env_overrides={"couple_unscord": True})
+  # Resume check: the recorded defaults (frame, grasp range) do not make another variant.
+  bounds = [[-0.3, -0.3, 0.815], [0.15, 0.3, 0.84]]
+  recorded = {"couple_unscored": True, "primitive_frame": "table", "grasp_push_xyz_bounds": bounds}
+  assert suite.same_variant(recorded, {"couple_unscored": True})
+  assert not suite.same_variant(recorded, {})
+  assert not suite.same_variant({"primitive_frame": "table"}, {"couple_unscored": True})
+  assert suite.same_variant(
+    {"grasp_push_xyz_bounds": bounds}, {"grasp_push_xyz_bounds": tuple(map(tuple, bounds))}
+  )

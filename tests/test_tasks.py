@@ -363,6 +363,31 @@ def test_wipe_force_term_uses_the_per_control_step_sample():
   assert with_forces(100.0, 100.0) == pytest.approx(calm - 0.01 * 100.0 / 1.5, abs=1e-5)
 
 
+def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
+  """Door's atomic, reach_osc and open have no keypoint (affordance 1, MAPLE's). With
+  ``couple_unscored`` a stiff call scores ``1 - w tanh(1)`` and a compliant one 1; the scored
+  grasp is the same either way."""
+  h = harness("door")
+  coupled = envs_mjx.make("door", couple_unscored=True)
+  one = jax.tree.map(lambda x: x[0], h.initial)
+  params = jax.numpy.zeros(h.env.max_param_dim)
+  ctrl = h.env.config.controller
+  stiff, soft = jax.numpy.full((4,), ctrl.k_max), jax.numpy.full((4,), ctrl.k_min)
+  names = dict(zip(h.env.primitive_names, h.env._skill_ids))
+
+  def aff(env, name, k):
+    return float(
+      env.primitive_affordance(one.data, one.info, jax.numpy.int32(names[name]), params, k)
+    )
+
+  for name in ("atomic", "reach_osc", "open"):
+    assert aff(h.env, name, stiff) == 1.0
+    assert aff(coupled, name, stiff) == pytest.approx(1 - 0.1 * np.tanh(1.0), abs=1e-6)
+    assert aff(coupled, name, soft) == pytest.approx(1.0)
+  assert aff(coupled, "grasp", stiff) == pytest.approx(aff(h.env, "grasp", stiff))
+  assert aff(h.env, "grasp", stiff) < 1.0  # the zero-parameter grasp is off the handle
+
+
 def test_cleanup_reward_is_maples():
   """Hand-computed MAPLE Cleanup terms: hover pays whenever grasped, and nothing is halved."""
   tz = 0.8
