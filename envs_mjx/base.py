@@ -146,15 +146,9 @@ TASK_CHECKS: dict[str, v.Kind] = {
 }
 
 
-def _frozen(value: Any) -> Any:
-  """Lists (as config.json gives them back) as tuples, nested: the configs are frozen and
-  compare and hash alike whether an override came from the command line or a run folder."""
-  return tuple(_frozen(v) for v in value) if isinstance(value, list | tuple) else value
-
-
 def apply_overrides(config: TaskConfig, overrides: dict[str, Any]) -> TaskConfig:
   """``make(name, beta=2.0, horizon=100, ...)``: top-level, controller or primitive fields."""
-  overrides = {key: _frozen(value) for key, value in overrides.items()}
+  overrides = {key: v.frozen(value) for key, value in overrides.items()}
   top, ctrl, prim = {}, {}, {}
   top_names = {f.name for f in dataclasses.fields(TaskConfig)}
   ctrl_names = {f.name for f in dataclasses.fields(ControllerConfig)}

@@ -25,6 +25,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from impjax.validation import frozen
+
 KEEP = 2
 
 
@@ -340,9 +342,4 @@ def recorded_sac_config(cfg: dict) -> Any:
       f"config.json's SAC settings {', '.join(unknown)} are not SACConfig fields of this "
       "impjax version: resume or evaluate the run with the version that trained it"
     )
-  return sac_config.SACConfig(**_tuples(cfg["sac"]))
-
-
-def _tuples(d: dict) -> dict:
-  """JSON turns tuples into lists; dataclass fields here want tuples."""
-  return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+  return sac_config.SACConfig(**{k: frozen(x) for k, x in cfg["sac"].items()})

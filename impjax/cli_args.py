@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from impjax.validation import frozen
+
 
 def parse_overrides(items: list[str], what: str) -> dict:
   """`KEY=VALUE` strings -> a dict; values are JSON where they parse (lists become tuples, as
@@ -17,6 +19,5 @@ def parse_overrides(items: list[str], what: str) -> dict:
       out[key] = json.loads(value)
     except json.JSONDecodeError:
       out[key] = value
-    if isinstance(out[key], list):
-      out[key] = tuple(tuple(v) if isinstance(v, list) else v for v in out[key])
+    out[key] = frozen(out[key])
   return out

@@ -128,6 +128,12 @@ def instance(cls: type) -> Kind:
   return Kind("instance", f"a {cls.__name__}", lambda v: isinstance(v, cls))
 
 
+def frozen(value: Any) -> Any:
+  """Lists as tuples, nested: config.json and the command line give lists back, while the
+  frozen configs want tuples (to compare and hash alike whichever way a setting came)."""
+  return tuple(frozen(v) for v in value) if isinstance(value, list | tuple) else value
+
+
 def check_fields(obj: Any, checks: Mapping[str, Kind]) -> None:
   """Checks each field of dataclass ``obj`` named in ``checks``; the first bad one raises."""
   for name, kind in checks.items():
