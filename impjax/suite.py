@@ -254,6 +254,42 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   return "\n".join(lines) + "\n"
 
 
+def pooled_forces(results: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, float]]:
+  """Max force over the successful episodes of every seed of a (task, method), pooled as one
+  sample (the paper's figure averages its evaluation runs): ``{(task, method): {mean, std,
+  episodes, runs}}`` from each eval.json's success count, mean and std (population)."""
+  groups: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
+  for r in results:
+    n = round(r["success_rate"] * r["episodes"]) if "episodes" in r else 0
+    if n and math.isfinite(r.get("max_force_mean", math.nan)):
+      groups.setdefault((r["task"], r["method"]), []).append(
+        (n, r["max_force_mean"], r["max_force_std"])
+      )
+  out = {}
+  for key, rows in groups.items():
+    total = sum(n for n, _, _ in rows)
+    mean = sum(n * m for n, m, _ in rows) / total
+    second = sum(n * (sd**2 + m**2) for n, m, sd in rows) / total
+    out[key] = dict(
+      mean=mean, std=math.sqrt(max(second - mean**2, 0.0)), episodes=total, runs=len(rows)
+    )
+  return out
+
+
+def pooled_force_table(results: list[dict[str, Any]]) -> str:
+  """Markdown: `pooled_forces` per task, IMP-HRL beside MAPLE."""
+  pooled = pooled_forces(results)
+  lines = [
+    "| task | method | runs | successful episodes | max force, pooled (N) |",
+    "|---|---|---:|---:|---:|",
+  ]
+  for (task, method), p in sorted(pooled.items()):
+    lines.append(
+      f"| {task} | {method} | {p['runs']} | {p['episodes']} | {p['mean']:.0f} ± {p['std']:.0f} |"
+    )
+  return "\n".join(lines) + "\n"
+
+
 def stop_label(result: dict[str, Any]) -> str:
   """The early stop a run's eval.json recorded: 'curve 95 %' or 'curve 95 % + 3 x 32 fresh'.
   Records before session 13 carry no ``stop_rule``: every one stopped at its first curve eval
@@ -437,6 +473,9 @@ def write_summary(name: str, export: str) -> str:
       with open(path) as f:
         rows.append({**json.load(f), **run_labels(os.path.join(export, run.name))})
   table = summary_table(rows)
+  if rows:
+    table += "\nMax force over every seed's successful episodes, pooled:\n\n"
+    table += pooled_force_table(rows)
   with open(os.path.join(export, "summary.md"), "w") as f:
     f.write(table)
   write_curves(name, export)

@@ -7,6 +7,7 @@ by a stand-in that writes what a finished run folder holds.
 from __future__ import annotations
 
 import json
+import math
 import os
 
 import numpy as np
@@ -213,3 +214,22 @@ def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, m
   assert suite.same_variant(
     {"grasp_push_xyz_bounds": bounds}, {"grasp_push_xyz_bounds": tuple(map(tuple, bounds))}
   )
+
+
+def test_pooled_forces_are_the_moments_of_all_successful_episodes():
+  # Two seeds: 2 successes at 10 and 30 N (mean 20, std 10), 1 success at 50 N (std 0).
+  rows = [
+    dict(task="door", method="maple", success_rate=0.5, episodes=4, max_force_mean=20.0,
+         max_force_std=10.0),
+    dict(task="door", method="maple", success_rate=0.25, episodes=4, max_force_mean=50.0,
+         max_force_std=0.0),
+    dict(task="door", method="imp-hrl", success_rate=0.0, episodes=4, max_force_mean=math.nan,
+         max_force_std=math.nan),
+  ]  # fmt: skip
+  pooled = suite.pooled_forces(rows)
+  forces = np.array([10.0, 30.0, 50.0])
+  assert set(pooled) == {("door", "maple")}  # no successes: no force
+  p = pooled[("door", "maple")]
+  assert (p["episodes"], p["runs"]) == (3, 2)
+  assert p["mean"] == pytest.approx(forces.mean()) and p["std"] == pytest.approx(forces.std())
+  assert "| door | maple | 2 | 3 | 30 ± 16 |" in suite.pooled_force_table(rows)
