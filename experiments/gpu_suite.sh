@@ -33,6 +33,10 @@
 #                  8 seeds each, 150k env steps; Lift x IMP-HRL/MAPLE (today's preset) x the
 #                  grasp range (pads: today's default | maple: before session 15), 6
 #                  seeds, LONG_LIMIT s. Eight reproduce processes on one GPU.
+#                  LONG_PIECE=coupling-bg: the same `cpu`-preset replicas for IMP-HRL's coupling
+#                  (session 16): Door (8 seeds, 150k) and Lift (6 seeds, LONG_LIMIT s) x (today's
+#                  default | couple_unscored + coupling_weight 0.3 | coupling_weight 0.3 alone).
+#                  Six reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -134,6 +138,24 @@ case $PIECE in
           "${grasp[@]}" --stop-at-success --time-limit $LONG_LIMIT \
           --out $W/lift-$m-$range >$W/lift-$m-$range.log 2>&1 &
       done
+    done
+    wait
+    touch $W/ALL_DONE
+    exit 0 ;;
+  coupling-bg)  # the detached job of LONG_PIECE=coupling-bg long-start
+    pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
+      --force-episodes 100 --success-target 0.9 --no-progress --methods imp-hrl)
+    for variant in default unscored-w03 w03; do
+      env=()
+      [ $variant = unscored-w03 ] && env=(--env couple_unscored=true --env coupling_weight=0.3)
+      [ $variant = w03 ] && env=(--env coupling_weight=0.3)
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+        --tasks door --seeds 8 --env-steps 150000 "${env[@]}" --out $W/door-$variant \
+        >$W/door-$variant.log 2>&1 &
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
+        reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 1000000 "${env[@]}" \
+        --stop-at-success --time-limit $LONG_LIMIT --out $W/lift-$variant \
+        >$W/lift-$variant.log 2>&1 &
     done
     wait
     touch $W/ALL_DONE
