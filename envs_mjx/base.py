@@ -460,19 +460,17 @@ class PandaPrimitiveEnv:
     a_pos = affordance.position_affordance(
       point, points[prim_id], mask[prim_id], tau[prim_id], cfg.aff_scale
     )
+    unscored = 1.0  # MAPLE's affordance of a primitive no keypoint scores
     if self.method.coupling:
       ctrl = cfg.controller
       a_k = affordance.stiffness_affordance(
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
       a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight)
-      unscored = (
-        affordance.unscored_coupled_affordance(a_k, cfg.coupling_weight)
-        if cfg.couple_unscored
-        else jnp.ones(())
-      )
+      if cfg.couple_unscored:
+        unscored = affordance.unscored_coupled_affordance(a_k, cfg.coupling_weight)
     else:
-      a, unscored = a_pos, jnp.ones(())
+      a = a_pos
     exempt = jnp.isin(prim_id, jnp.asarray(self._aff_exempt))
     return jnp.where(exempt, unscored, a)
 

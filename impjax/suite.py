@@ -33,6 +33,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from impjax.validation import frozen
+
 TARGET = 0.9  # the suite's success threshold (time-to-90 %, and >= 90 % final)
 EVAL_EPISODES = 100
 CURVE_EPISODES = 32  # episodes per curve eval (and per confirmation eval)
@@ -132,16 +134,16 @@ def finished(run_dir: str) -> bool:
   return finished_result(run_dir) is not None
 
 
-# Env overrides every new run records (train_run._with_recorded_defaults), asked for or not.
-RECORDED_DEFAULT_KEYS = ("primitive_frame", "grasp_push_xyz_bounds")
-
-
 def same_variant(recorded: dict[str, Any], requested: dict[str, Any]) -> bool:
-  """Whether a run folder's recorded env overrides are the suite variant's `requested` ones
-  (compared as JSON: config.json gives tuples back as lists)."""
-  same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
-  extra = set(recorded) - set(requested) - set(RECORDED_DEFAULT_KEYS)
-  return not extra and all(k in recorded and same(recorded[k], v) for k, v in requested.items())
+  """Whether a run folder's recorded env overrides are the suite variant's `requested` ones,
+  besides the settings every run records (`train_run.RECORDED_ENV_KEYS`); values compared
+  frozen, as the configs compare them (config.json gives tuples back as lists)."""
+  from impjax import train_run
+
+  extra = set(recorded) - set(requested) - set(train_run.RECORDED_ENV_KEYS)
+  return not extra and all(
+    k in recorded and frozen(recorded[k]) == frozen(v) for k, v in requested.items()
+  )
 
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:

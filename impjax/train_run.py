@@ -29,6 +29,10 @@ def _error(msg: str) -> int:
   return 2
 
 
+# The env settings every new run records in config.json, asked for or not.
+RECORDED_ENV_KEYS = ("primitive_frame", "grasp_push_xyz_bounds")
+
+
 def _with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
   """A new run's env overrides plus the defaults it records: the primitive frame and the grasp
   range, so that a later default cannot change what the run's policy means."""
