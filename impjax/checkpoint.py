@@ -308,13 +308,20 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   return run.env, make_policy(run.params, deterministic=deterministic), run.config
 
 
+# The coupling of every run before config.json recorded it (2026-12-19): the compliance bonus at
+# w = 0.1 on the primitives a keypoint scores, none on the others.
+LEGACY_COUPLING = {"coupling_weight": 0.1, "couple_unscored": False}
+
+
 def recorded_env_overrides(cfg: dict) -> dict:
   """The env overrides of a run folder's config.json, with the primitive frame and grasp
   range it trained with.
 
-  Runs record their frame (``primitive_frame``) and grasp range (``grasp_push_xyz_bounds``).
-  Runs from before the frame existed (no entry) trained in the "world" frame, and Lift runs
-  from before its own grasp range with MAPLE's, so they resume and evaluate with those.
+  Runs record their frame (``primitive_frame``), grasp range (``grasp_push_xyz_bounds``) and
+  stiffness coupling (``coupling_weight``, ``couple_unscored``). Runs from before the frame
+  existed (no entry) trained in the "world" frame, Lift runs from before its own grasp range
+  with MAPLE's, and runs from before the coupling was recorded with w = 0.1 on the scored
+  primitives alone, so they resume and evaluate with those.
   """
   import envs_mjx
   from envs_mjx import lift
@@ -322,6 +329,8 @@ def recorded_env_overrides(cfg: dict) -> dict:
   overrides = dict(cfg.get("env_overrides", {}))
   if cfg.get("task") in envs_mjx.names():  # the table-top tasks (the toy has no frame)
     overrides.setdefault("primitive_frame", "world")
+    overrides.setdefault("coupling_weight", LEGACY_COUPLING["coupling_weight"])
+    overrides.setdefault("couple_unscored", LEGACY_COUPLING["couple_unscored"])
   if cfg.get("task") == "lift":
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
   return overrides

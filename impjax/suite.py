@@ -134,15 +134,27 @@ def finished(run_dir: str) -> bool:
   return finished_result(run_dir) is not None
 
 
-def same_variant(recorded: dict[str, Any], requested: dict[str, Any]) -> bool:
-  """Whether a run folder's recorded env overrides are the suite variant's `requested` ones,
-  besides the settings every run records (`train_run.RECORDED_ENV_KEYS`); values compared
+def same_variant(cfg: dict[str, Any], requested: dict[str, Any]) -> bool:
+  """Whether the run a folder's config.json (`cfg`) records is the suite variant's: its env
+  overrides are the `requested` ones, and the settings every run records
+  (`train_run.RECORDED_ENV_KEYS`, legacy ones filled in as `checkpoint.recorded_env_overrides`
+  does) are today's defaults where the variant does not set them, so a run begun under
+  another default (the coupling before it changed) is not resumed as today's. Values compared
   frozen, as the configs compare them (config.json gives tuples back as lists)."""
-  from impjax import train_run
+  import envs_mjx
+  from impjax import checkpoint, train_run
 
-  extra = set(recorded) - set(requested) - set(train_run.RECORDED_ENV_KEYS)
-  return not extra and all(
-    k in recorded and frozen(recorded[k]) == frozen(v) for k, v in requested.items()
+  recorded = checkpoint.recorded_env_overrides(cfg)
+  task = cfg.get("task")
+  expected = dict(requested)
+  if task in envs_mjx.names():
+    defaults = envs_mjx.default_config(task, **requested)
+    expected = train_run._with_recorded_defaults(requested, defaults)
+  # A recorded setting older records lack (Door's grasp range) is not compared.
+  unrecorded = set(train_run.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
+  keys = (set(recorded) | set(expected)) - unrecorded
+  return all(
+    k in recorded and k in expected and frozen(recorded[k]) == frozen(expected[k]) for k in keys
   )
 
 
@@ -158,7 +170,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     cfg = run_config(run)
   else:
     cfg = checkpoint.read_config(run_dir)
-    if not same_variant(cfg.get("env_overrides", {}), run.env_overrides):
+    if not same_variant(cfg, run.env_overrides):
       raise ValueError(
         f"{run_dir} was started with env overrides {cfg.get('env_overrides')}, not "
         f"{dict(run.env_overrides) or 'none'}: give this variant its own --out"
@@ -234,8 +246,8 @@ def summary_table(results: list[dict[str, Any]]) -> str:
   lines = [
     "| run | env steps to 90 % | wall-clock to 90 % | env steps trained | final success "
     "(100 episodes) | max force, successes (N) | f_comp | critics, temperature cap | stop "
-    "| primitive frame | grasp z (m) |",
-    "|---|---:|---:|---:|---:|---:|---:|---|---|---|---|",
+    "| primitive frame | grasp z (m) | stiffness coupling |",
+    "|---|---:|---:|---:|---:|---:|---:|---|---|---|---|---|",
   ]
   for r in results:
     force = (
@@ -251,7 +263,7 @@ def summary_table(results: list[dict[str, Any]]) -> str:
       f"| {100 * r['success_rate']:.0f} % | {force} "
       f"| {comp:.2f} |".replace("nan", "n/a")
       + f" {r.get('sac_label', 'n/a')} | {stop_label(r)} | {r.get('frame_label', 'n/a')} "
-      f"| {r.get('grasp_label', 'n/a')} |"
+      f"| {r.get('grasp_label', 'n/a')} | {r.get('coupling_label', 'n/a')} |"
     )
   return "\n".join(lines) + "\n"
 
@@ -335,6 +347,20 @@ def grasp_label(cfg: dict[str, Any]) -> str:
   return "default" if bounds is None else f"{bounds[0][2]:g}-{bounds[1][2]:g}"
 
 
+def coupling_label(cfg: dict[str, Any]) -> str:
+  """'w 0.3, unscored too' / 'w 0.1': the stiffness coupling a run's config.json says it
+  trained with (records before it was recorded: w = 0.1, scored primitives only); 'none' for
+  a method without it (MAPLE)."""
+  from impjax import checkpoint, methods
+
+  if "method" not in cfg or not methods.get_method(cfg["method"]).coupling:
+    return "none" if "method" in cfg else "n/a"
+  env = checkpoint.recorded_env_overrides(cfg)
+  if "coupling_weight" not in env:
+    return "n/a"
+  return f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
+
+
 def run_labels(run_dir: str) -> dict[str, str]:
   """The summary's per-run set-up labels, from one read of the run folder's config.json."""
   from impjax import checkpoint
@@ -342,11 +368,12 @@ def run_labels(run_dir: str) -> dict[str, str]:
   try:
     cfg = checkpoint.read_config(run_dir)
   except (OSError, ValueError):
-    return {"sac_label": "n/a", "frame_label": "n/a", "grasp_label": "n/a"}
+    return {"sac_label": "n/a", "frame_label": "n/a", "grasp_label": "n/a", "coupling_label": "n/a"}
   return {
     "sac_label": sac_label(cfg),
     "frame_label": frame_label(cfg),
     "grasp_label": grasp_label(cfg),
+    "coupling_label": coupling_label(cfg),
   }
 
 

@@ -30,17 +30,25 @@ def _error(msg: str) -> int:
 
 
 # The env settings every new run records in config.json, asked for or not.
-RECORDED_ENV_KEYS = ("primitive_frame", "grasp_push_xyz_bounds")
+RECORDED_ENV_KEYS = (
+  "primitive_frame",
+  "grasp_push_xyz_bounds",
+  "coupling_weight",
+  "couple_unscored",
+)
 
 
 def _with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
-  """A new run's env overrides plus the defaults it records: the primitive frame and the grasp
-  range, so that a later default cannot change what the run's policy means."""
+  """A new run's env overrides plus the defaults it records: the primitive frame, the grasp
+  range and the stiffness coupling, so that a later default cannot change what the run's
+  policy means or the reward it resumes with."""
   overrides = dict(overrides)
   if hasattr(env_config, "primitive_frame"):  # the table-top tasks (not the toy)
     overrides.setdefault("primitive_frame", env_config.primitive_frame)
     bounds = env_config.primitives.grasp_push_xyz_bounds
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
+    overrides.setdefault("coupling_weight", env_config.coupling_weight)
+    overrides.setdefault("couple_unscored", env_config.couple_unscored)
   return overrides
 
 

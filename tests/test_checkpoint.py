@@ -96,10 +96,26 @@ def test_a_run_recorded_before_the_primitive_frame_evaluates_in_the_world_frame(
   primitives' frame was the world's, so they resume and evaluate in that frame."""
   old = {"task": "lift", "env_overrides": {}}
   assert checkpoint.recorded_env_overrides(old)["primitive_frame"] == "world"
-  assert checkpoint.recorded_env_overrides({"task": "door"}) == {"primitive_frame": "world"}
+  assert checkpoint.recorded_env_overrides({"task": "door"})["primitive_frame"] == "world"
   assert checkpoint.recorded_env_overrides({"task": "toy", "env_overrides": {}}) == {}  # no table
   recorded = {"task": "door", "env_overrides": {"primitive_frame": "table", "beta": 2.0}}
-  assert checkpoint.recorded_env_overrides(recorded) == recorded["env_overrides"]
+  assert checkpoint.recorded_env_overrides(recorded)["primitive_frame"] == "table"
+  assert checkpoint.recorded_env_overrides(recorded)["beta"] == 2.0
+
+
+def test_a_run_recorded_before_its_coupling_resumes_with_the_coupling_it_trained_with():
+  """Runs record their stiffness coupling; config.json files without it trained with the
+  compliance bonus at w = 0.1 on the scored primitives alone (sessions 14-16), whatever
+  today's defaults are."""
+  old = checkpoint.recorded_env_overrides({"task": "lift", "env_overrides": {}})
+  assert old["coupling_weight"] == 0.1 and old["couple_unscored"] is False
+  cfg = envs_mjx.default_config("lift", **old)
+  assert (cfg.coupling_weight, cfg.couple_unscored) == (0.1, False)
+  new = {"coupling_weight": 0.3, "couple_unscored": True}
+  assert (
+    checkpoint.recorded_env_overrides({"task": "door", "env_overrides": new}).items() >= new.items()
+  )
+  assert "coupling_weight" not in checkpoint.recorded_env_overrides({"task": "toy"})
 
 
 def test_a_lift_run_recorded_before_its_grasp_range_evaluates_with_maples():

@@ -14,7 +14,8 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
-from impjax import checkpoint, suite
+import envs_mjx
+from impjax import checkpoint, suite, train_run
 
 AGENT_FIELDS = ("policy", "q", "target_q", "log_alpha")
 
@@ -100,6 +101,16 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   assert suite.grasp_label(
     {"task": "lift", "env_overrides": {"grasp_push_xyz_bounds": bounds}}
   ) == ("0.815-0.84")
+  # The stiffness coupling: records before it was recorded trained with w = 0.1 alone.
+  assert suite.coupling_label({"task": "lift", "method": "imp-hrl"}) == "w 0.1"
+  variant = {"coupling_weight": 0.3, "couple_unscored": True}
+  assert (
+    suite.coupling_label({"task": "door", "method": "imp-hrl", "env_overrides": variant})
+    == "w 0.3, unscored too"
+  )
+  assert (
+    suite.coupling_label({"task": "door", "method": "maple", "env_overrides": variant}) == "none"
+  )
   # Another part of the suite exported later: the table keeps the earlier rows.
   capsys.readouterr()
   assert suite.run_suite("cpu", out, export, only="lift-maple-s0", progress=False) == 0
@@ -205,14 +216,28 @@ def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, m
   assert argv[argv.index("--env") : argv.index("--env") + 2] == ["--env", "couple_unscored=true"]
   with pytest.raises(ValueError, match="unknown env option 'couple_unscord'"):
     suite.run_suite("cpu", str(tmp_path), env_overrides={"couple_unscord": True})
-  # Resume check: the recorded defaults (frame, grasp range) do not make another variant.
-  bounds = [[-0.3, -0.3, 0.815], [0.15, 0.3, 0.84]]
-  recorded = {"couple_unscored": True, "primitive_frame": "table", "grasp_push_xyz_bounds": bounds}
-  assert suite.same_variant(recorded, {"couple_unscored": True})
-  assert not suite.same_variant(recorded, {})
-  assert not suite.same_variant({"primitive_frame": "table"}, {"couple_unscored": True})
+  # Resume check: the recorded settings (frame, grasp range, coupling) are part of a variant.
+  door = envs_mjx.default_config("door")
+  today = train_run._with_recorded_defaults({}, door)
+  assert suite.same_variant({"task": "door", "env_overrides": today}, {})
+  variant = {**today, "couple_unscored": not door.couple_unscored}
   assert suite.same_variant(
-    {"grasp_push_xyz_bounds": bounds}, {"grasp_push_xyz_bounds": tuple(map(tuple, bounds))}
+    {"task": "door", "env_overrides": variant}, {"couple_unscored": not door.couple_unscored}
+  )
+  assert not suite.same_variant({"task": "door", "env_overrides": variant}, {})
+  assert not suite.same_variant(
+    {"task": "door", "env_overrides": today}, {"couple_unscored": not door.couple_unscored}
+  )
+  # A record from before a setting was recorded has its legacy value: the world frame is not
+  # today's table frame; Door's grasp range, never recorded then and never changed, is not compared.
+  legacy = {k: v for k, v in today.items() if k != "primitive_frame"}
+  assert not suite.same_variant({"task": "door", "env_overrides": legacy}, {})
+  no_range = {k: v for k, v in today.items() if k != "grasp_push_xyz_bounds"}
+  assert suite.same_variant({"task": "door", "env_overrides": no_range}, {})
+  # Lists in config.json and tuples in the request are the same values.
+  bounds = today["grasp_push_xyz_bounds"]
+  assert suite.same_variant(
+    {"task": "door", "env_overrides": today}, {"grasp_push_xyz_bounds": tuple(map(tuple, bounds))}
   )
 
 

@@ -33,4 +33,8 @@ def test_a_run_with_every_option_at_an_edge_of_its_range(tmp_path, capsys):
   assert config["env_overrides"]["primitive_frame"] == "table"
   low, high = envs_mjx.default_config(config["task"]).primitives.grasp_push_xyz_bounds
   assert config["env_overrides"]["grasp_push_xyz_bounds"] == [list(low), list(high)]
+  # The coupling too: the override given, and the default of the term it did not set.
+  assert config["env_overrides"]["coupling_weight"] == 1
+  default = envs_mjx.default_config(config["task"]).couple_unscored
+  assert config["env_overrides"]["couple_unscored"] is default
   assert (out / "checkpoints" / "1").is_dir()
