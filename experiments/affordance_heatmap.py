@@ -5,6 +5,9 @@ the distance from the reach point to a keypoint (0-0.3 m, along ``direction``) a
 stiffness ``k_hat`` in [0, 1] (every axis at ``K = K_min + k_hat (K_max - K_min)``), computed with
 :mod:`impjax.affordance` under ``jax.vmap``. Far from the keypoint the position term rules
 whatever the stiffness; inside the box (distance <= tau) compliance earns a bonus of up to ``w``.
+With ``--couple-unscored`` (the task default's ``couple_unscored``) a second panel draws the
+term of the primitives no keypoint scores (atomic, the gripper, Door's reach), ``1 - w (1 - a_K)``,
+as the reward penalty ``15 (1 - a)`` beside the placed primitives' over the stiffness.
 
 ``python -m experiments.affordance_heatmap --out FILE.png``
 """
@@ -19,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import envs_mjx
 from impjax import affordance
 
 
@@ -56,8 +60,31 @@ def coupling_grid(
   return np.asarray(dist), np.asarray(k_hat), np.asarray(grid)
 
 
-def plot_coupling_heatmap(out_path: str | pathlib.Path, **grid_kwargs) -> pathlib.Path:
-  """Writes the heatmap PNG (with colorbar) to ``out_path``; kwargs go to :func:`coupling_grid`."""
+def unscored_curve(
+  num: int = 121,
+  stiff_scale: float = 1.0,
+  weight: float = affordance.COUPLING_WEIGHT,
+  k_min: float = 10.0,
+  k_max: float = 300.0,
+) -> tuple[np.ndarray, np.ndarray]:
+  """``(k_hat (num,), affordance (num,))`` of a primitive no keypoint scores,
+  ``1 - w (1 - a_K)`` (``impjax.affordance.unscored_coupled_affordance``)."""
+  k_hat = jnp.linspace(0.0, 1.0, num)
+
+  def one(kh):
+    stiffness = jnp.full((3,), k_min + kh * (k_max - k_min))
+    a_k = affordance.stiffness_affordance(stiffness, k_min, k_max, stiff_scale)
+    return affordance.unscored_coupled_affordance(a_k, weight)
+
+  return np.asarray(k_hat), np.asarray(jax.vmap(one)(k_hat))
+
+
+def plot_coupling_heatmap(
+  out_path: str | pathlib.Path, couple_unscored: bool = False, **grid_kwargs
+) -> pathlib.Path:
+  """Writes the heatmap PNG (with colorbar) to ``out_path``; kwargs go to :func:`coupling_grid`.
+  ``couple_unscored`` adds the unscored primitives' penalty over the stiffness as a second
+  panel."""
   import matplotlib
 
   matplotlib.use("Agg")  # files only; never needs a display
@@ -66,7 +93,10 @@ def plot_coupling_heatmap(out_path: str | pathlib.Path, **grid_kwargs) -> pathli
   dist, k_hat, grid = coupling_grid(**grid_kwargs)
   out_path = pathlib.Path(out_path)
   out_path.parent.mkdir(parents=True, exist_ok=True)
-  fig, ax = plt.subplots(figsize=(6, 4.5))
+  if couple_unscored:
+    fig, (ax, ax_u) = plt.subplots(1, 2, figsize=(11, 4.5), width_ratios=(1.3, 1))
+  else:
+    fig, ax = plt.subplots(figsize=(6, 4.5))
   im = ax.imshow(
     grid,
     origin="lower",
@@ -81,8 +111,20 @@ def plot_coupling_heatmap(out_path: str | pathlib.Path, **grid_kwargs) -> pathli
   ax.legend(loc="upper right", fontsize=8)
   ax.set_xlabel("distance to keypoint (m)")
   ax.set_ylabel(r"normalised stiffness $\hat k$")
-  ax.set_title("coupled affordance $a_{pos}(1 + w\\,a_K)$")
+  weight = grid_kwargs.get("weight", affordance.COUPLING_WEIGHT)
+  ax.set_title(f"coupled affordance $a_{{pos}}(1 + w\\,a_K)$, w = {weight:g}")
   fig.colorbar(im, ax=ax, label="affordance")
+  if couple_unscored:
+    k_hat_u, a_u = unscored_curve(weight=weight)
+    ax_u.plot(
+      k_hat_u, 15.0 * (1.0 - a_u), label="no keypoint (atomic, gripper, reach): $1 - w(1 - a_K)$"
+    )
+    ax_u.plot(k_hat, 15.0 * (1.0 - grid[:, 0]), label="placed, at the keypoint: $1 + w\\,a_K$")
+    ax_u.axhline(0.0, color="k", lw=0.5)
+    ax_u.set_xlabel(r"normalised stiffness $\hat k$")
+    ax_u.set_ylabel("reward penalty $15(1 - a)$ a call")
+    ax_u.set_title(f"penalty over stiffness, w = {weight:g}")
+    ax_u.legend(loc="upper left", fontsize=8)
   fig.tight_layout()
   fig.savefig(out_path, dpi=120)
   plt.close(fig)
@@ -99,9 +141,19 @@ def main(argv: list[str] | None = None) -> int:
     "--weight", type=float, default=affordance.COUPLING_WEIGHT, help="coupling weight w"
   )
   parser.add_argument("--max-distance", type=float, default=0.3, help="m")
+  parser.add_argument(
+    "--couple-unscored",
+    action=argparse.BooleanOptionalAction,
+    default=envs_mjx.default_config("lift").couple_unscored,
+    help="draw the unscored primitives' term too (default: the tasks' default)",
+  )
   args = parser.parse_args(argv)
   path = plot_coupling_heatmap(
-    args.out, tau=args.tau, weight=args.weight, max_distance=args.max_distance
+    args.out,
+    couple_unscored=args.couple_unscored,
+    tau=args.tau,
+    weight=args.weight,
+    max_distance=args.max_distance,
   )
   print(f"wrote {path}")
   return 0

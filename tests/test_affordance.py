@@ -135,3 +135,14 @@ def test_heatmap_script_writes_png(tmp_path):
   out = tmp_path / "fig" / "coupling.png"
   assert affordance_heatmap.main(["--out", str(out)]) == 0
   assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_heatmap_unscored_panel_values(tmp_path):
+  k_hat, a = affordance_heatmap.unscored_curve(num=11, weight=0.3)
+  assert k_hat[0] == 0.0 and k_hat[-1] == 1.0
+  assert a[0] == pytest.approx(1.0)  # compliant: MAPLE's affordance 1
+  assert a[-1] == pytest.approx(1.0 - 0.3 * math.tanh(1.0), abs=1e-6)  # 3.43 a call at K_max
+  assert np.all(np.diff(a) < 0) and np.all(a <= 1.0)
+  out = tmp_path / "both.png"
+  assert affordance_heatmap.main(["--out", str(out), "--couple-unscored", "--weight", "0.3"]) == 0
+  assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
