@@ -67,9 +67,9 @@ class TaskConfig:
   stiffness_aff_scale: float = 1.0  # lambda_K
   coupling_weight: float = affordance.COUPLING_WEIGHT  # w: compliance bonus a_pos (1 + w a_K)
   # The stiffness term on primitives no keypoint scores (atomic, gripper, Door's reach), as
-  # 1 - w (1 - a_K): off, those calls score 1 at any stiffness, and they make the episodes' max
-  # forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
-  couple_unscored: bool = False
+  # 1 - w (1 - a_K): without it those calls score 1 at any stiffness, and they make the
+  # episodes' max forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
+  couple_unscored: bool = True
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.

@@ -41,7 +41,9 @@ def stiffness_affordance(
   return 1.0 - jnp.tanh(scale * normalized_stiffness(stiffness, k_min, k_max))
 
 
-COUPLING_WEIGHT = 0.1
+# w = 0.3 (with the unscored term, TaskConfig.couple_unscored), chosen by the CPU suite
+# (docs/design.md "Affordance coupling"): at 0.1 the learnt stiffness barely moved.
+COUPLING_WEIGHT = 0.3
 
 
 def coupled_affordance(
@@ -52,7 +54,7 @@ def coupled_affordance(
   SPEC's requirements: far from every keypoint (a_pos -> 0) the position term rules; a
   correctly placed primitive (a_pos = 1) is never worse off than under MAPLE (a >= a_pos at any
   stiffness, so the penalty ``15 (1 - a)`` is at most MAPLE's, and <= 0 inside the box); inside
-  the box lower stiffness scores higher (up to ``15 w`` a call, 1.5 at w = 0.1); one default
+  the box lower stiffness scores higher (up to ``15 w`` a call, 4.5 at w = 0.3); one default
   for every task. The earlier ``a_pos (1 - w + w a_K)`` taxed perfect placement 3.4-5.7 a call.
   """
   return a_pos * (1.0 + weight * a_stiff)
@@ -63,7 +65,7 @@ def unscored_coupled_affordance(a_stiff: jax.Array, weight: float = COUPLING_WEI
   Door's reach), where MAPLE's affordance is 1.
 
   Never above 1, so repeating such calls earns nothing (a bonus there would pay every one-step
-  atomic call); a stiff call costs up to ``15 w tanh(lambda_K)`` (1.14 at w = 0.1), the same
+  atomic call); a stiff call costs up to ``15 w tanh(lambda_K)`` (3.4 at w = 0.3), the same
   spread over stiffness as the bonus of a placed primitive.
   """
   return 1.0 - weight * (1.0 - a_stiff)

@@ -60,7 +60,7 @@ def test_stiffness_affordance():
 
 def test_coupling_formula():
   c = lambda p, k, w=0.1: float(affordance.coupled_affordance(jnp.float32(p), jnp.float32(k), w))
-  assert affordance.COUPLING_WEIGHT == 0.1
+  assert affordance.COUPLING_WEIGHT == 0.3  # the default (docs/design.md)
   assert c(1.0, 1.0) == pytest.approx(1.1)  # placed and compliant: a bonus of w
   assert c(1.0, 0.0) == pytest.approx(1.0)  # placed but stiff: exactly MAPLE's
   assert c(0.5, 0.0) == pytest.approx(0.5)
@@ -80,8 +80,10 @@ def test_coupling_meets_the_spec_requirements():
   assert np.all(penalty >= maple - 1e-6)  # (b): never below MAPLE's reward
   assert np.all(np.asarray(penalty[-1]) >= 0.0)  # inside the box: no penalty at any K
   assert np.all(np.diff(np.asarray(a[-1])) < 0)  # (c): stiffer scores lower in the box
-  # (a): with the position affordance at 0.1, stiffness moves the penalty by < 0.2 of 15.
-  assert float(penalty[2].max() - penalty[2].min()) < 0.2
+  # (a): with the position affordance at 0.1, stiffness moves the penalty by
+  # 15 w a_pos tanh(1) = 0.34 at w = 0.3: under 3 % of MAPLE's 15, against 13.5 of position.
+  spread = float(penalty[2].max() - penalty[2].min())
+  assert spread == pytest.approx(15 * 0.3 * 0.1 * math.tanh(1.0), rel=1e-4) and spread < 0.45
 
 
 def test_unscored_coupling_formula():
@@ -91,7 +93,9 @@ def test_unscored_coupling_formula():
   assert u(0.5, w=0.3) == pytest.approx(0.85)
   # The stiffness spread equals the scored primitives' bonus spread (same gradient in K).
   spread = u(1.0) - u(0.2)
-  bonus = float(affordance.coupled_affordance(1.0, 1.0) - affordance.coupled_affordance(1.0, 0.2))
+  bonus = float(
+    affordance.coupled_affordance(1.0, 1.0, 0.1) - affordance.coupled_affordance(1.0, 0.2, 0.1)
+  )
   assert spread == pytest.approx(bonus)
 
 
@@ -115,19 +119,19 @@ def test_batched_under_vmap():
   want_k = [1.0, 1 - math.tanh(1.0), 1 - math.tanh(0.5)]
   np.testing.assert_allclose(a_pos, want_pos, atol=1e-6)
   np.testing.assert_allclose(a_k, want_k, atol=1e-6)
-  want = [p * (1.0 + 0.1 * k) for p, k in zip(want_pos, want_k)]
+  want = [p * (1.0 + 0.3 * k) for p, k in zip(want_pos, want_k)]  # the default w
   np.testing.assert_allclose(a, want, atol=1e-6)
 
 
 def test_heatmap_grid_values():
   dist, k_hat, grid = affordance_heatmap.coupling_grid(num=31, tau=0.06)
   assert grid.shape == (31, 31) and dist[-1] == pytest.approx(0.3) and k_hat[-1] == 1.0
-  assert grid[0, 0] == pytest.approx(1.1)  # at the keypoint, fully compliant
-  assert grid[-1, 0] == pytest.approx(1.0 + 0.1 * (1 - math.tanh(1.0)), abs=1e-6)
-  # Far edge, distance 0.3: a_pos = 1 - tanh(10 * 0.24); stiffness adds at most 10 % of it.
+  assert grid[0, 0] == pytest.approx(1.3)  # at the keypoint, fully compliant (w = 0.3)
+  assert grid[-1, 0] == pytest.approx(1.0 + 0.3 * (1 - math.tanh(1.0)), abs=1e-6)
+  # Far edge, distance 0.3: a_pos = 1 - tanh(10 * 0.24); stiffness adds at most 30 % of it.
   a_far = 1 - math.tanh(2.4)
-  assert grid[0, -1] == pytest.approx(a_far * 1.1, abs=1e-6)
-  assert grid[-1, -1] == pytest.approx(a_far * (1.0 + 0.1 * (1 - math.tanh(1.0))), abs=1e-6)
+  assert grid[0, -1] == pytest.approx(a_far * 1.3, abs=1e-6)
+  assert grid[-1, -1] == pytest.approx(a_far * (1.0 + 0.3 * (1 - math.tanh(1.0))), abs=1e-6)
   assert np.all(np.diff(grid, axis=0) <= 1e-7)  # stiffer never scores higher
 
 

@@ -365,10 +365,12 @@ def test_wipe_force_term_uses_the_per_control_step_sample():
 
 def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
   """Door's atomic, reach_osc and open have no keypoint (affordance 1, MAPLE's). With
-  ``couple_unscored`` a stiff call scores ``1 - w tanh(1)`` and a compliant one 1; the scored
-  grasp is the same either way."""
+  ``couple_unscored`` (the default) a stiff call scores ``1 - w tanh(1)`` and a compliant one
+  1; the scored grasp is the same either way."""
   h = harness("door")
-  coupled = envs_mjx.make("door", couple_unscored=True)
+  coupled = envs_mjx.make("door", couple_unscored=True, coupling_weight=0.1)
+  uncoupled = envs_mjx.make("door", couple_unscored=False, coupling_weight=0.1)
+  assert h.env.config.couple_unscored  # the default
   one = jax.tree.map(lambda x: x[0], h.initial)
   params = jax.numpy.zeros(h.env.max_param_dim)
   ctrl = h.env.config.controller
@@ -381,11 +383,12 @@ def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
     )
 
   for name in ("atomic", "reach_osc", "open"):
-    assert aff(h.env, name, stiff) == 1.0
+    assert aff(uncoupled, name, stiff) == 1.0
     assert aff(coupled, name, stiff) == pytest.approx(1 - 0.1 * np.tanh(1.0), abs=1e-6)
     assert aff(coupled, name, soft) == pytest.approx(1.0)
-  assert aff(coupled, "grasp", stiff) == pytest.approx(aff(h.env, "grasp", stiff))
-  assert aff(h.env, "grasp", stiff) < 1.0  # the zero-parameter grasp is off the handle
+    assert aff(h.env, name, stiff) == pytest.approx(1 - 0.3 * np.tanh(1.0), abs=1e-6)
+  assert aff(coupled, "grasp", stiff) == pytest.approx(aff(uncoupled, "grasp", stiff))
+  assert aff(uncoupled, "grasp", stiff) < 1.0  # the zero-parameter grasp is off the handle
 
 
 def test_cleanup_reward_is_maples():
