@@ -34,8 +34,9 @@
 #                  grasp range (pads: today's default | maple: before session 15), 6
 #                  seeds, LONG_LIMIT s. Eight reproduce processes on one GPU.
 #                  LONG_PIECE=coupling-bg: the same `cpu`-preset replicas for IMP-HRL's coupling
-#                  (session 16): Door (8 seeds, 150k) and Lift (6 seeds, LONG_LIMIT s) x (today's
-#                  default | couple_unscored + coupling_weight 0.3 | coupling_weight 0.3 alone).
+#                  (session 17): Door (8 seeds, 150k) and Lift (6 seeds, LONG_LIMIT s) x (today's
+#                  default, w 0.3 with couple_unscored | the earlier one, w 0.1 without it |
+#                  coupling_weight 0.3 alone).
 #                  Six reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
@@ -55,7 +56,7 @@ mkdir -p "$OUT"
 # optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
 # .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
 # also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
-# The tracked tree is 44 MB (2026-12-18, session 16: most world-frame params left it), so ~56 of
+# The tracked tree is 44.5 MB (2026-12-18, session 17: most world-frame params left it), so ~56 of
 # 67.1 MB go with a call: export new records' policies only, and watch the total.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -145,10 +146,10 @@ case $PIECE in
   coupling-bg)  # the detached job of LONG_PIECE=coupling-bg long-start
     pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
       --force-episodes 100 --success-target 0.9 --no-progress --methods imp-hrl)
-    for variant in default unscored-w03 w03; do
+    for variant in default w01 w03; do
       env=()
-      [ $variant = unscored-w03 ] && env=(--env couple_unscored=true --env coupling_weight=0.3)
-      [ $variant = w03 ] && env=(--env coupling_weight=0.3)
+      [ $variant = w01 ] && env=(--env couple_unscored=false --env coupling_weight=0.1)
+      [ $variant = w03 ] && env=(--env couple_unscored=false)
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
         --tasks door --seeds 8 --env-steps 150000 "${env[@]}" --out $W/door-$variant \
         >$W/door-$variant.log 2>&1 &

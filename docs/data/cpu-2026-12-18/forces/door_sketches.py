@@ -12,6 +12,7 @@ import os
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 pattern = (
   "learning-suite-tf/door-*",
+  "learning-suite-w01/door-*",
   "learning-suite-ln/door-*",
   "learning-suite-unscored/**/door-*",
 )
