@@ -34,9 +34,10 @@
 #                  grasp range (pads: today's default | maple: before session 15), 6
 #                  seeds, LONG_LIMIT s. Eight reproduce processes on one GPU.
 #                  LONG_PIECE=coupling-bg: the same `cpu`-preset replicas for IMP-HRL's coupling
-#                  (session 17): Door (8 seeds, 150k) and Lift (6 seeds, LONG_LIMIT s) x (today's
-#                  default, w 0.3 with couple_unscored | the earlier one, w 0.1 without it |
-#                  coupling_weight 0.3 alone).
+#                  (session 17): Door (8 seeds, 150k) and Lift (6 seeds, 300k or LONG_LIMIT s) x
+#                  (today's default, w 0.3 with couple_unscored | the earlier one, w 0.1 without
+#                  it | coupling_weight 0.3 alone), no stop rule: the curves also show whether a
+#                  policy keeps its success.
 #                  Six reproduce processes on one GPU.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
@@ -153,10 +154,11 @@ case $PIECE in
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
         --tasks door --seeds 8 --env-steps 150000 "${env[@]}" --out $W/door-$variant \
         >$W/door-$variant.log 2>&1 &
+      # No stop rule: the curve past the first success shows whether the policy keeps it
+      # (Lift's CPU runs swing 0.56-1.00 after it, docs/data/cpu-2026-12-18/keep/).
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
-        reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 1000000 "${env[@]}" \
-        --stop-at-success --time-limit $LONG_LIMIT --out $W/lift-$variant \
-        >$W/lift-$variant.log 2>&1 &
+        reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 300000 "${env[@]}" \
+        --time-limit $LONG_LIMIT --out $W/lift-$variant >$W/lift-$variant.log 2>&1 &
     done
     wait
     touch $W/ALL_DONE
