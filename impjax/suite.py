@@ -134,13 +134,15 @@ def finished(run_dir: str) -> bool:
   return finished_result(run_dir) is not None
 
 
-def same_variant(cfg: dict[str, Any], requested: dict[str, Any]) -> bool:
-  """Whether the run a folder's config.json (`cfg`) records is the suite variant's: its env
-  overrides are the `requested` ones, and the settings every run records
-  (`train_run.RECORDED_ENV_KEYS`, legacy ones filled in as `checkpoint.recorded_env_overrides`
-  does) are today's defaults where the variant does not set them, so a run begun under
-  another default (the coupling before it changed) is not resumed as today's. Values compared
-  frozen, as the configs compare them (config.json gives tuples back as lists)."""
+def variant_differences(cfg: dict[str, Any], requested: dict[str, Any]) -> dict[str, tuple]:
+  """The env settings in which the run a folder's config.json (`cfg`) records differs from the
+  suite variant's, ``{key: (recorded, expected)}`` (``None`` where one side has no value).
+
+  Expected: the `requested` overrides, and today's defaults for the settings every run records
+  (`train_run.RECORDED_ENV_KEYS`; legacy records' values filled in as
+  `checkpoint.recorded_env_overrides` does), so a run begun under another default (the
+  coupling before it changed) is not resumed as today's. Values compared frozen, as the configs
+  compare them (config.json gives tuples back as lists)."""
   import envs_mjx
   from impjax import checkpoint, train_run
 
@@ -153,9 +155,17 @@ def same_variant(cfg: dict[str, Any], requested: dict[str, Any]) -> bool:
   # A recorded setting older records lack (Door's grasp range) is not compared.
   unrecorded = set(train_run.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
   keys = (set(recorded) | set(expected)) - unrecorded
-  return all(
-    k in recorded and k in expected and frozen(recorded[k]) == frozen(expected[k]) for k in keys
-  )
+  return {
+    k: (recorded.get(k), expected.get(k))
+    for k in sorted(keys)
+    if k not in recorded or k not in expected or frozen(recorded[k]) != frozen(expected[k])
+  }
+
+
+def same_variant(cfg: dict[str, Any], requested: dict[str, Any]) -> bool:
+  """Whether a run folder's config.json (`cfg`) is a run of the suite variant `requested`
+  (`variant_differences` is empty)."""
+  return not variant_differences(cfg, requested)
 
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
@@ -170,10 +180,12 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     cfg = run_config(run)
   else:
     cfg = checkpoint.read_config(run_dir)
-    if not same_variant(cfg, run.env_overrides):
+    differences = variant_differences(cfg, run.env_overrides)
+    if differences:
+      listed = ", ".join(f"{k} {a!r} (this suite: {b!r})" for k, (a, b) in differences.items())
       raise ValueError(
-        f"{run_dir} was started with env overrides {cfg.get('env_overrides')}, not "
-        f"{dict(run.env_overrides) or 'none'}: give this variant its own --out"
+        f"{run_dir} was started with other env settings: {listed}; it is another variant "
+        "(or began under an earlier default): give this suite its own --out"
       )
   rows = logged_rows(run_dir)
   done_training = rows and (

@@ -258,3 +258,25 @@ def test_pooled_forces_are_the_moments_of_all_successful_episodes():
   assert (p["episodes"], p["runs"]) == (3, 2)
   assert p["mean"] == pytest.approx(forces.mean()) and p["std"] == pytest.approx(forces.std())
   assert "| door | maple | 2 | 3 | 30 ± 16 |" in suite.pooled_force_table(rows)
+
+
+def test_a_suite_folder_begun_under_the_earlier_coupling_is_refused_with_what_differs(tmp_path):
+  """A run folder whose config.json records no coupling (the runs before it was recorded,
+  w = 0.1 on placed primitives) is not resumed as a run of today's default suite: the error
+  names the settings that differ and says what to do."""
+  run = suite.SUITES["cpu"][0]  # door-imp-hrl-s0
+  run_dir = tmp_path / run.name
+  (run_dir / "checkpoints" / "20").mkdir(parents=True)  # a checkpoint: the suite would resume
+  cfg = suite.run_config(run)
+  cfg["env_overrides"] = {"primitive_frame": "table"}  # recorded before the coupling was
+  with open(run_dir / "config.json", "w") as f:
+    json.dump(cfg, f)
+  today = envs_mjx.default_config("door")
+  differences = suite.variant_differences(cfg, {})
+  assert differences["coupling_weight"] == (0.1, today.coupling_weight)
+  assert differences["couple_unscored"] == (False, today.couple_unscored)
+  with pytest.raises(ValueError, match=r"coupling_weight 0\.1 \(this suite: 0\.3\).*own --out"):
+    suite.train_and_evaluate(run, str(run_dir), progress=False)
+  # The same folder is the variant of the earlier coupling, and no longer differs from it.
+  earlier = {"coupling_weight": 0.1, "couple_unscored": False}
+  assert suite.variant_differences(cfg, earlier) == {}
