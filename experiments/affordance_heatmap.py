@@ -40,7 +40,7 @@ def coupling_grid(
   """``(distance (num,), k_hat (num,), affordance (num_k_hat, num_distance))``.
 
   ``tau`` is MAPLE's base box half-width (``aff_threshold = 0.06``) and ``pos_scale`` its tanh
-  scale (10); ``stiff_scale``, ``weight`` are the SPEC's ``lambda_K = 1``, ``w = 0.1``. The
+  scale (10); ``stiff_scale``, ``weight`` are ``lambda_K = 1`` and the default ``w = 0.3``. The
   distance runs along ``direction`` (unit vector): the L1 box excess differs by direction.
   """
   dist = jnp.linspace(0.0, max_distance, num)
