@@ -308,14 +308,14 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   return run.env, make_policy(run.params, deterministic=deterministic), run.config
 
 
-# The coupling of every run before config.json recorded it (2026-12-19): the compliance bonus at
+# The coupling of every run before config.json recorded it (session 17, 2026-12-18): the bonus at
 # w = 0.1 on the primitives a keypoint scores, none on the others.
 LEGACY_COUPLING = {"coupling_weight": 0.1, "couple_unscored": False}
 
 
 def recorded_env_overrides(cfg: dict) -> dict:
-  """The env overrides of a run folder's config.json, with the primitive frame and grasp
-  range it trained with.
+  """The env overrides of a run folder's config.json, with the primitive frame, grasp range
+  and stiffness coupling it trained with.
 
   Runs record their frame (``primitive_frame``), grasp range (``grasp_push_xyz_bounds``) and
   stiffness coupling (``coupling_weight``, ``couple_unscored``). Runs from before the frame
