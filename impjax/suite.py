@@ -151,7 +151,7 @@ def variant_differences(cfg: dict[str, Any], requested: dict[str, Any]) -> dict[
   expected = dict(requested)
   if task in envs_mjx.names():
     defaults = envs_mjx.default_config(task, **requested)
-    expected = train_run._with_recorded_defaults(requested, defaults)
+    expected = train_run.with_recorded_defaults(requested, defaults)
   # A recorded setting older records lack (Door's grasp range) is not compared.
   unrecorded = set(train_run.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
   keys = (set(recorded) | set(expected)) - unrecorded

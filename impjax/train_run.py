@@ -38,7 +38,7 @@ RECORDED_ENV_KEYS = (
 )
 
 
-def _with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
+def with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
   """A new run's env overrides plus the defaults it records: the primitive frame, the grasp
   range and the stiffness coupling, so that a later default cannot change what the run's
   policy means or the reward it resumes with."""
@@ -141,7 +141,7 @@ def train_run(
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
     run_cfg = {
       **run_cfg,
-      "env_overrides": _with_recorded_defaults(run_cfg["env_overrides"], env.config),
+      "env_overrides": with_recorded_defaults(run_cfg["env_overrides"], env.config),
       "sac": dataclasses.asdict(sac),
       "device": str(jax.devices()[0]),
     }

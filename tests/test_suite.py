@@ -218,7 +218,7 @@ def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, m
     suite.run_suite("cpu", str(tmp_path), env_overrides={"couple_unscord": True})
   # Resume check: the recorded settings (frame, grasp range, coupling) are part of a variant.
   door = envs_mjx.default_config("door")
-  today = train_run._with_recorded_defaults({}, door)
+  today = train_run.with_recorded_defaults({}, door)
   assert suite.same_variant({"task": "door", "env_overrides": today}, {})
   variant = {**today, "couple_unscored": not door.couple_unscored}
   assert suite.same_variant(
