@@ -329,8 +329,8 @@ def recorded_env_overrides(cfg: dict) -> dict:
   overrides = dict(cfg.get("env_overrides", {}))
   if cfg.get("task") in envs_mjx.names():  # the table-top tasks (the toy has no frame)
     overrides.setdefault("primitive_frame", "world")
-    overrides.setdefault("coupling_weight", LEGACY_COUPLING["coupling_weight"])
-    overrides.setdefault("couple_unscored", LEGACY_COUPLING["couple_unscored"])
+    for key, value in LEGACY_COUPLING.items():
+      overrides.setdefault(key, value)
   if cfg.get("task") == "lift":
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
   return overrides

@@ -162,12 +162,6 @@ def variant_differences(cfg: dict[str, Any], requested: dict[str, Any]) -> dict[
   }
 
 
-def same_variant(cfg: dict[str, Any], requested: dict[str, Any]) -> bool:
-  """Whether a run folder's config.json (`cfg`) is a run of the suite variant `requested`
-  (`variant_differences` is empty)."""
-  return not variant_differences(cfg, requested)
-
-
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
   """Trains (or resumes) one suite run, then evaluates it; returns the eval.json contents."""
   from impjax import checkpoint, eval_cli, train_run

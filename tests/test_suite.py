@@ -219,24 +219,24 @@ def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, m
   # Resume check: the recorded settings (frame, grasp range, coupling) are part of a variant.
   door = envs_mjx.default_config("door")
   today = train_run.with_recorded_defaults({}, door)
-  assert suite.same_variant({"task": "door", "env_overrides": today}, {})
+  assert not suite.variant_differences({"task": "door", "env_overrides": today}, {})
   variant = {**today, "couple_unscored": not door.couple_unscored}
-  assert suite.same_variant(
+  assert not suite.variant_differences(
     {"task": "door", "env_overrides": variant}, {"couple_unscored": not door.couple_unscored}
   )
-  assert not suite.same_variant({"task": "door", "env_overrides": variant}, {})
-  assert not suite.same_variant(
+  assert suite.variant_differences({"task": "door", "env_overrides": variant}, {})
+  assert suite.variant_differences(
     {"task": "door", "env_overrides": today}, {"couple_unscored": not door.couple_unscored}
   )
   # A record from before a setting was recorded has its legacy value: the world frame is not
   # today's table frame; Door's grasp range, never recorded then and never changed, is not compared.
   legacy = {k: v for k, v in today.items() if k != "primitive_frame"}
-  assert not suite.same_variant({"task": "door", "env_overrides": legacy}, {})
+  assert suite.variant_differences({"task": "door", "env_overrides": legacy}, {})
   no_range = {k: v for k, v in today.items() if k != "grasp_push_xyz_bounds"}
-  assert suite.same_variant({"task": "door", "env_overrides": no_range}, {})
+  assert not suite.variant_differences({"task": "door", "env_overrides": no_range}, {})
   # Lists in config.json and tuples in the request are the same values.
   bounds = today["grasp_push_xyz_bounds"]
-  assert suite.same_variant(
+  assert not suite.variant_differences(
     {"task": "door", "env_overrides": today}, {"grasp_push_xyz_bounds": tuple(map(tuple, bounds))}
   )
 
