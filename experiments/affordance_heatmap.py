@@ -26,6 +26,12 @@ import envs_mjx
 from impjax import affordance
 
 
+def _stiffness_affordance_at(k_hat, k_min: float, k_max: float, stiff_scale: float):
+  """``a_K`` with every axis at ``K = K_min + k_hat (K_max - K_min)``."""
+  stiffness = jnp.full((3,), k_min + k_hat * (k_max - k_min))
+  return affordance.stiffness_affordance(stiffness, k_min, k_max, stiff_scale)
+
+
 def coupling_grid(
   max_distance: float = 0.3,
   num: int = 121,
@@ -52,8 +58,7 @@ def coupling_grid(
 
   def one(d, kh):
     a_pos = affordance.position_affordance(d * u, keypoints, mask, tau, pos_scale)
-    stiffness = jnp.full((3,), k_min + kh * (k_max - k_min))
-    a_k = affordance.stiffness_affordance(stiffness, k_min, k_max, stiff_scale)
+    a_k = _stiffness_affordance_at(kh, k_min, k_max, stiff_scale)
     return affordance.coupled_affordance(a_pos, a_k, weight)
 
   grid = jax.vmap(lambda kh: jax.vmap(lambda d: one(d, kh))(dist))(k_hat)
@@ -72,8 +77,7 @@ def unscored_curve(
   k_hat = jnp.linspace(0.0, 1.0, num)
 
   def one(kh):
-    stiffness = jnp.full((3,), k_min + kh * (k_max - k_min))
-    a_k = affordance.stiffness_affordance(stiffness, k_min, k_max, stiff_scale)
+    a_k = _stiffness_affordance_at(kh, k_min, k_max, stiff_scale)
     return affordance.unscored_coupled_affordance(a_k, weight)
 
   return np.asarray(k_hat), np.asarray(jax.vmap(one)(k_hat))

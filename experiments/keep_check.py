@@ -51,6 +51,7 @@ def prepare_copy(run_dir: str, out: str, extra_env_steps: int) -> int:
     raise ValueError(f"--out {out} exists; give the keep check a new folder")
   if checkpoint.latest_step(run_dir) is None:
     raise ValueError(f"{run_dir} has no checkpoint to train on from")
+  cfg = checkpoint.read_config(run_dir)
   rows = read_metrics(run_dir)
   if not rows:
     raise ValueError(f"{run_dir} has no metrics.jsonl rows: not a finished run")
@@ -62,7 +63,6 @@ def prepare_copy(run_dir: str, out: str, extra_env_steps: int) -> int:
       shutil.copytree(src, os.path.join(out, name))
     elif os.path.exists(src):
       shutil.copy2(src, os.path.join(out, name))
-  cfg = checkpoint.read_config(out)
   checkpoint.write_config(out, {**cfg, "env_steps": stop + extra_env_steps})
   return stop
 
