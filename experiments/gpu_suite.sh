@@ -39,6 +39,8 @@
 #                  it | coupling_weight 0.3 alone), no stop rule: the curves also show whether a
 #                  policy keeps its success.
 #                  Six reproduce processes on one GPU.
+#                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
+#                  each gets a larger share of the GPU (session 18: today's coupling default).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -111,6 +113,11 @@ case $PIECE in
     MEMF=0.12 A_ARGS="--tasks door --methods imp-hrl --sac q_layer_norm=true" \
     B_ARGS="--tasks door --methods maple --sac q_layer_norm=true" \
       run2 500 door-imp-hrl door-maple &
+    for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
+    wait
+    touch $W/ALL_DONE
+    exit 0 ;;
+  wc-bg)  # the detached job of LONG_PIECE=wc-bg long-start: long-bg without its Door pair
     for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
     wait
     touch $W/ALL_DONE
