@@ -8,23 +8,13 @@ import os
 
 import numpy as np
 import pytest
+import toy_task
 
 from envs_mjx import toy as toy_env
 from impjax import metrics, reproduce
-from impjax.agents import config
 
 ENV = toy_env.ToyPrimitiveEnv()
-CFG = config.fast().replace(
-  policy_hidden_layer_sizes=(16,),
-  q_hidden_layer_sizes=(16,),
-  batch_size=32,
-  replay_capacity=1024,
-  rollout_steps_per_env=4,
-  updates_per_epoch=4,
-  num_chunks=2,
-  prefill_env_steps=64,
-  entropy_schedule_env_steps=128,
-)
+CFG = toy_task.TINY_SAC
 SEEDS = [0, 1]
 # The toy run's fixed settings; each test adds its seeds, epochs and episode counts.
 TOY = dict(

@@ -13,24 +13,15 @@ import os
 import jax
 import numpy as np
 import pytest
+import toy_task
 
 from envs_mjx import toy as toy_env
 from envs_mjx import wrappers
 from impjax import sweep
-from impjax.agents import acting, config, train
+from impjax.agents import acting, train
 
 ENV = toy_env.ToyPrimitiveEnv()
-CFG = config.fast().replace(
-  policy_hidden_layer_sizes=(16,),
-  q_hidden_layer_sizes=(16,),
-  batch_size=32,
-  replay_capacity=1024,
-  rollout_steps_per_env=4,
-  updates_per_epoch=4,
-  num_chunks=2,
-  prefill_env_steps=64,
-  entropy_schedule_env_steps=128,
-)
+CFG = toy_task.TINY_SAC
 N, EPOCHS, SEED = 8, 2, 1
 BETAS, GAMMAS = [0.0, 1.0], [0.5]
 CONTROL_STEPS = ENV.horizon + max(ENV.durations)

@@ -11,6 +11,21 @@ import sys
 import types
 
 from envs_mjx import toy as toy_env
+from impjax.agents import config
+
+# The in-process toy runs' SAC (reproduce and sweep tests): 16-wide networks, epochs of 4
+# control steps with 4 SGD steps, so a toy epoch compiles and runs in seconds.
+TINY_SAC = config.fast().replace(
+  policy_hidden_layer_sizes=(16,),
+  q_hidden_layer_sizes=(16,),
+  batch_size=32,
+  replay_capacity=1024,
+  rollout_steps_per_env=4,
+  updates_per_epoch=4,
+  num_chunks=2,
+  prefill_env_steps=64,
+  entropy_schedule_env_steps=128,
+)
 
 # Tiny networks and epochs: an epoch is 4 control steps of 16 envs (64 env steps).
 SAC = [
