@@ -191,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         jobs=args.jobs,
         env_overrides=parse_overrides(args.env, "env"),
+        sac_overrides=parse_overrides(args.sac, "SAC"),
       )
     except ValueError as e:
       return _error(str(e))

@@ -175,10 +175,13 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
   else:
     cfg = checkpoint.read_config(run_dir)
     differences = variant_differences(cfg, run.env_overrides)
+    recorded_sac = cfg.get("sac_overrides", {})
+    if frozen(recorded_sac) != frozen(run.sac_overrides):
+      differences["sac_overrides"] = (recorded_sac, run.sac_overrides)
     if differences:
       listed = ", ".join(f"{k} {a!r} (this suite: {b!r})" for k, (a, b) in differences.items())
       raise ValueError(
-        f"{run_dir} was started with other env settings: {listed}; it is another variant "
+        f"{run_dir} was started with other settings: {listed}; it is another variant "
         "(or began under an earlier default): give this suite its own --out"
       )
   rows = logged_rows(run_dir)
@@ -389,6 +392,8 @@ def job_command(name: str, run: SuiteRun, out: str, progress: bool) -> list[str]
   argv += ["--suite-only", run.name, "--out", out]
   for key, value in run.env_overrides.items():
     argv += ["--env", f"{key}={json.dumps(value)}"]
+  for key, value in run.sac_overrides.items():  # the suite's own and an ablation's
+    argv += ["--sac", f"{key}={json.dumps(value)}"]
   return argv + ([] if progress else ["--no-progress"])
 
 
@@ -450,10 +455,12 @@ def run_suite(
   jobs: int = 1,
   poll_s: float = 5.0,
   env_overrides: dict[str, Any] | None = None,
+  sac_overrides: dict[str, Any] | None = None,
 ) -> int:
   """Runs (or continues) suite `name`; `only` filters runs by name prefix (e.g. 'door');
   `jobs` > 1 trains that many runs at once in worker processes (`run_jobs`); `env_overrides`
-  runs the suite's ablation with those env settings (give it its own `out`)."""
+  and `sac_overrides` run the suite's ablation with those env / SAC settings on top of each
+  run's own (give it its own `out`)."""
   if name not in SUITES:
     raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}")
   if not (isinstance(jobs, int) and jobs >= 1):
@@ -466,6 +473,14 @@ def run_suite(
     for task in {r.task for r in runs}:
       envs_mjx.default_config(task, **env_overrides)  # a bad key or value fails here
     runs = [dataclasses.replace(r, env_overrides=dict(env_overrides)) for r in runs]
+  if sac_overrides:
+    from impjax.agents import config as sac_config
+
+    runs = [
+      dataclasses.replace(r, sac_overrides={**r.sac_overrides, **sac_overrides}) for r in runs
+    ]
+    for run in runs:  # a bad key or value fails here, before any training
+      sac_config.get_config(run.preset, **run.sac_overrides)
   if not runs:
     raise ValueError(f"no run of suite {name!r} starts with {only!r}")
   failed = run_jobs(name, runs, out, jobs, progress, poll_s=poll_s) if jobs > 1 else []

@@ -6,6 +6,7 @@ by a stand-in that writes what a finished run folder holds.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -280,3 +281,48 @@ def test_a_suite_folder_begun_under_the_earlier_coupling_is_refused_with_what_di
   # The same folder is the variant of the earlier coupling, and no longer differs from it.
   earlier = {"coupling_weight": 0.1, "couple_unscored": False}
   assert suite.variant_differences(cfg, earlier) == {}
+
+
+def test_suite_sac_variant_reaches_every_run_and_worker_and_is_not_resumed_as_another(
+  tmp_path, monkeypatch
+):
+  """`reproduce --suite cpu --sac policy_learning_rate=1e-4`: the override joins each run's own
+  SAC settings (the GPU suite keeps its GPU_SAC), reaches the `--jobs` worker's command line,
+  fails on a bad key before any training, and a folder begun with other SAC settings is refused
+  with what differs."""
+  seen, fake = [], _fake_train([])
+
+  def train(run, run_dir, progress=True):
+    seen.append(run)
+    return fake(run, run_dir, progress)
+
+  monkeypatch.setattr(suite, "train_and_evaluate", train)
+  lr = {"policy_learning_rate": 1e-4}
+  assert suite.run_suite("cpu", str(tmp_path), only="door-imp-hrl-s0", progress=False,
+                         sac_overrides=lr) == 0  # fmt: skip
+  assert seen[-1].sac_overrides == lr
+  assert suite.run_config(seen[-1])["sac_overrides"] == lr
+  argv = suite.job_command("cpu", seen[-1], "out", progress=False)
+  assert argv[argv.index("--sac") : argv.index("--sac") + 2] == [
+    "--sac",
+    "policy_learning_rate=0.0001",
+  ]
+  assert suite.run_suite("gpu", str(tmp_path / "g"), only="door-imp-hrl-s0", progress=False,
+                         sac_overrides=lr) == 0  # fmt: skip
+  assert seen[-1].sac_overrides == {**suite.GPU_SAC, **lr}
+  with pytest.raises(ValueError, match="unknown SAC option 'policy_learning_rat'"):
+    suite.run_suite("cpu", str(tmp_path), sac_overrides={"policy_learning_rat": 1e-4})
+  with pytest.raises(ValueError, match="policy_learning_rate must be a positive finite number"):
+    suite.run_suite("cpu", str(tmp_path), sac_overrides={"policy_learning_rate": -1.0})
+  # A folder with a checkpoint, begun with today's SAC settings, is not resumed as the variant.
+  run = suite.SUITES["cpu"][0]
+  run_dir = tmp_path / "resume" / run.name
+  (run_dir / "checkpoints" / "20").mkdir(parents=True)
+  with open(run_dir / "config.json", "w") as f:
+    json.dump(suite.run_config(run), f)
+  variant = dataclasses.replace(run, sac_overrides=lr)
+  monkeypatch.undo()
+  with pytest.raises(
+    ValueError, match=r"sac_overrides \{\} \(this suite: .*policy_learning_rate.*own --out"
+  ):
+    suite.train_and_evaluate(variant, str(run_dir), progress=False)
