@@ -39,6 +39,9 @@
 #                  it | coupling_weight 0.3 alone), no stop rule: the curves also show whether a
 #                  policy keeps its success.
 #                  Six reproduce processes on one GPU.
+#                  LONG_PIECE=lr-bg: the same replicas for Adam 1e-4 (policy, critics,
+#                  temperatures) beside today's 3e-4 (session 18: does a policy keep its
+#                  success with slower updates?). Four reproduce processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
@@ -108,6 +111,28 @@ long_status() {
 }
 LONG_LIMIT=${LONG_LIMIT:-1300}
 
+variant_replicas() {  # NAME ARGS [NAME ARGS ...]: IMP-HRL `cpu`-preset replicas per variant
+  # Door 8 seeds x 150k and Lift 6 seeds x 300k env steps (or LONG_LIMIT s), no stop rule: the
+  # curve past the first success shows whether the policy keeps it (Lift's CPU runs swing
+  # 0.56-1.00 after it, docs/data/cpu-2026-12-18/keep/). Two reproduce processes per variant.
+  local pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
+    --force-episodes 100 --success-target 0.9 --no-progress --methods imp-hrl)
+  while [ $# -ge 2 ]; do
+    local variant=$1 args
+    read -ra args <<<"$2"
+    shift 2
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
+      --tasks door --seeds 8 --env-steps 150000 "${args[@]}" --out $W/door-$variant \
+      >$W/door-$variant.log 2>&1 &
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
+      reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 300000 "${args[@]}" \
+      --time-limit $LONG_LIMIT --out $W/lift-$variant >$W/lift-$variant.log 2>&1 &
+  done
+  wait
+  touch $W/ALL_DONE
+  exit 0
+}
+
 case $PIECE in
   long-bg)  # the detached job of long-start
     MEMF=0.12 A_ARGS="--tasks door --methods imp-hrl --sac q_layer_norm=true" \
@@ -152,24 +177,11 @@ case $PIECE in
     touch $W/ALL_DONE
     exit 0 ;;
   coupling-bg)  # the detached job of LONG_PIECE=coupling-bg long-start
-    pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
-      --force-episodes 100 --success-target 0.9 --no-progress --methods imp-hrl)
-    for variant in default w01 w03; do
-      env=()
-      [ $variant = w01 ] && env=(--env couple_unscored=false --env coupling_weight=0.1)
-      [ $variant = w03 ] && env=(--env couple_unscored=false)
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 1500 python3 -m impjax.cli reproduce "${pc[@]}" \
-        --tasks door --seeds 8 --env-steps 150000 "${env[@]}" --out $W/door-$variant \
-        >$W/door-$variant.log 2>&1 &
-      # No stop rule: the curve past the first success shows whether the policy keeps it
-      # (Lift's CPU runs swing 0.56-1.00 after it, docs/data/cpu-2026-12-18/keep/).
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli \
-        reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 300000 "${env[@]}" \
-        --time-limit $LONG_LIMIT --out $W/lift-$variant >$W/lift-$variant.log 2>&1 &
-    done
-    wait
-    touch $W/ALL_DONE
-    exit 0 ;;
+    variant_replicas default "" w01 "--env couple_unscored=false --env coupling_weight=0.1" \
+      w03 "--env couple_unscored=false" ;;
+  lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
+    variant_replicas default "" lr1e-4 \
+      "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" ;;
   long-start)
     setsid nohup bash experiments/gpu_suite.sh "${LONG_PIECE:-long-bg}" >$W/long-bg.out 2>&1 \
       </dev/null &
