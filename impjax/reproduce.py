@@ -126,6 +126,25 @@ def _error(msg: str) -> int:
   return 2
 
 
+# The options a learning suite (`--suite`) takes; the others it fixes itself (impjax.suite), and
+# the suite-only ones mean nothing without it.
+SUITE_OPTIONS = ("suite", "suite_only", "export", "jobs", "out", "no_progress", "env", "sac")
+SUITE_ONLY_OPTIONS = ("suite_only", "export", "jobs")
+
+
+def misplaced_options(args: argparse.Namespace) -> list[str]:
+  """The options given away from their defaults that do not apply: with `--suite`, those the
+  suite fixes; without it, the suite-only ones. As flags (`--num-envs`), in parser order."""
+  parser = argparse.ArgumentParser()
+  add_arguments(parser)
+  defaults = vars(parser.parse_args([]))
+  if args.suite is not None:
+    ignored = [k for k in defaults if k not in SUITE_OPTIONS]
+  else:
+    ignored = list(SUITE_ONLY_OPTIONS)
+  return ["--" + k.replace("_", "-") for k in ignored if getattr(args, k) != defaults[k]]
+
+
 def _split(text: str) -> list[str]:
   return [t.strip() for t in text.split(",") if t.strip()]
 
@@ -176,6 +195,15 @@ class _Plan(NamedTuple):
 
 
 def run(args: argparse.Namespace) -> int:
+  misplaced = misplaced_options(args)
+  if misplaced and args.suite is not None:
+    return _error(
+      f"not taken with --suite: {', '.join(misplaced)} (a suite fixes its tasks, methods, "
+      "seeds, sizes and budgets, impjax.suite); pick runs with --suite-only, make a variant "
+      "with --env/--sac"
+    )
+  if misplaced:
+    return _error(f"taken only with --suite NAME: {', '.join(misplaced)}")
   if args.suite is not None:
     from impjax import suite
     from impjax.cli_args import parse_overrides

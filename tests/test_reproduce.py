@@ -207,6 +207,21 @@ def test_task_resolution_and_cli_errors(report, capsys):
   assert reproduce.run(_args(report_only=True, out=out)) == 0
 
 
+def test_options_a_suite_fixes_are_refused_with_it_and_suite_options_without_it(capsys):
+  """`--suite cpu --seeds 2` would silently train the suite's three seeds: refused, naming the
+  flags; `--jobs`/`--suite-only`/`--export` without `--suite` mean nothing: refused too."""
+  assert reproduce.run(_args(suite="cpu", seeds=2, num_envs=8)) == 2
+  err = capsys.readouterr().err
+  assert "not taken with --suite: --seeds, --num-envs (" in err and "--suite-only" in err
+  assert reproduce.run(_args(suite="cpu", time_limit=60.0)) == 2
+  assert "not taken with --suite: --time-limit (" in capsys.readouterr().err
+  assert reproduce.run(_args(jobs=4, export="docs/x")) == 2
+  assert "taken only with --suite NAME: --export, --jobs" in capsys.readouterr().err
+  # What a suite takes passes this check (and fails later only on its own merits).
+  args = _args(suite="cpu", suite_only="door", jobs=2, out="o", no_progress=True, env=["a=1"])
+  assert reproduce.misplaced_options(args) == []
+
+
 def test_stop_at_success_and_time_limit(tmp_path):
   """Early stops: a reached target ends training at the first eval and is recorded as the
   time-to-success; a zero time limit ends it after one epoch (treated as the last one)."""
