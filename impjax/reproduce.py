@@ -135,14 +135,12 @@ SUITE_ONLY_OPTIONS = ("suite_only", "export", "jobs")
 def misplaced_options(args: argparse.Namespace) -> list[str]:
   """The options given away from their defaults that do not apply: with `--suite`, those the
   suite fixes; without it, the suite-only ones. As flags (`--num-envs`), in parser order."""
-  parser = argparse.ArgumentParser()
-  add_arguments(parser)
-  defaults = vars(parser.parse_args([]))
-  if args.suite is not None:
-    ignored = [k for k in defaults if k not in SUITE_OPTIONS]
-  else:
-    ignored = list(SUITE_ONLY_OPTIONS)
-  return ["--" + k.replace("_", "-") for k in ignored if getattr(args, k) != defaults[k]]
+  from impjax.cli_args import given_options
+
+  if args.suite is None:
+    return given_options(args, add_arguments, SUITE_ONLY_OPTIONS)
+  fixed = [k for k in vars(args) if k not in SUITE_OPTIONS]
+  return given_options(args, add_arguments, fixed)
 
 
 def _split(text: str) -> list[str]:

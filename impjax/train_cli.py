@@ -13,8 +13,9 @@ import argparse
 import os
 
 from impjax import validation as v
-from impjax.cli_args import parse_overrides
+from impjax.cli_args import given_options, parse_overrides
 from impjax.train_run import _error, build_configs, check_devices, train_run  # noqa: F401
+from impjax.validation import frozen
 
 # The old private name of `train_run` (impjax.suite called it).
 _train = train_run
@@ -29,6 +30,13 @@ DEFAULTS = dict(
   env_steps=200_000,
   stop_at_success=0.9,
 )
+
+
+# The options that define a run (config.json); a resumed run keeps its own.
+RUN_SETTINGS = (
+  "task", "method", "preset", "num_envs", "seed", "eval_every", "eval_every_steps", "eval_envs",
+  "beta", "gamma", "env", "sac",
+)  # fmt: skip
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -185,6 +193,29 @@ def _saved_settings(saved: dict) -> None:
       RUN_CHECKS[key].check(f"config.json {key}", saved[key])
 
 
+def resume_conflicts(args: argparse.Namespace, saved: dict) -> list[str]:
+  """The run settings given on a `--resume` command line that differ from the run's config.json
+  (`saved`), as 'FLAG VALUE (the run's: VALUE)'; those that agree (`--task lift` naming the
+  folder) are fine. Without this check they would be ignored silently."""
+  conflicts = []
+  for flag in given_options(args, add_arguments, RUN_SETTINGS):
+    key = flag[2:].replace("-", "_")
+    if key in ("env", "sac", "beta", "gamma"):
+      continue
+    if getattr(args, key) != saved.get(key):
+      conflicts.append(f"{flag} {getattr(args, key)} (the run's: {saved.get(key)})")
+  env = parse_overrides(args.env, "env")
+  env.update({k: getattr(args, k) for k in ("beta", "gamma") if getattr(args, k) is not None})
+  for what, given, recorded in (
+    ("--env", env, saved.get("env_overrides") or {}),
+    ("--sac", parse_overrides(args.sac, "SAC"), saved.get("sac_overrides") or {}),
+  ):
+    for k, value in given.items():
+      if k not in recorded or frozen(recorded[k]) != frozen(value):
+        conflicts.append(f"{what} {k}={value} (the run's: {recorded.get(k, 'its default')})")
+  return conflicts
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
 
@@ -201,8 +232,15 @@ def run(args: argparse.Namespace) -> int:
 
     try:
       saved = checkpoint.read_config(out)
+      conflicts = resume_conflicts(args, saved)
     except (FileNotFoundError, ValueError) as e:
       return _error(str(e))
+    if conflicts:
+      return _error(
+        f"{out} was trained with other settings: {'; '.join(conflicts)}. A resumed run keeps "
+        "its config.json (--env-steps extends it); to train other settings, start a new run "
+        "with another --out"
+      )
     run_cfg = saved
     if args.env_steps is not None:
       if args.env_steps < saved.get("env_steps", 0):

@@ -53,6 +53,39 @@ def test_resume_can_extend_but_not_shorten_a_run(tmp_path):
   assert checkpoint.read_config(str(run))["env_steps"] == 1000
 
 
+def test_resume_refuses_run_settings_that_differ_from_the_run_and_names_them(tmp_path):
+  """`impjax train --resume --sac tau=0.001` would train on with the run's own tau: refused,
+  naming each differing flag and the run's value; flags that agree with the run (`--task
+  lift` naming its folder) pass. Checked in-process, before JAX starts."""
+  import argparse
+
+  from impjax import checkpoint, train_cli
+
+  run = tmp_path / "run"
+  saved = {"task": "lift", "method": "imp-hrl", "num_envs": 32, "seed": 1,
+           "env_overrides": {"horizon": 100}, "sac_overrides": {"tau": 0.005}}  # fmt: skip
+  checkpoint.write_config(str(run), saved)
+  p = argparse.ArgumentParser()
+  train_cli.add_arguments(p)
+
+  def conflicts(*argv):
+    return train_cli.resume_conflicts(p.parse_args(["--resume", *argv]), saved)
+
+  assert (
+    conflicts("--task", "lift", "--seed", "1", "--env", "horizon=100", "--sac", "tau=0.005") == []
+  )
+  assert conflicts("--num-envs", "64", "--sac", "tau=0.001", "--env", "k_max=900") == [
+    "--num-envs 64 (the run's: 32)",
+    "--env k_max=900 (the run's: its default)",
+    "--sac tau=0.001 (the run's: 0.005)",
+  ]
+  assert conflicts("--beta", "2.0") == ["--env beta=2.0 (the run's: its default)"]
+  out = _impjax("train", "--out", str(run), "--resume", "--task", "wipe")
+  assert out.returncode == 2
+  assert "trained with other settings: --task wipe (the run's: lift)" in out.stderr
+  assert "another --out" in out.stderr
+
+
 def test_walltime_continues_across_resume(tmp_path):
   import json
 
