@@ -41,9 +41,14 @@ def test_time_to_target_reads_the_first_curve_eval_at_90():
   assert suite.time_to_target(rows[:2]) == (None, None)
 
 
-def _fake_train(calls):
+def _fake_train(calls, runs=None):
+  """A stand-in for `suite.train_and_evaluate`: records each run's name in `calls` (and the
+  SuiteRun itself in `runs`), writes a finished run's files and returns its eval.json."""
+
   def train_and_evaluate(run, run_dir, progress=True):
     calls.append(run.name)
+    if runs is not None:
+      runs.append(run)
     params = {k: {"w": np.full((2, 2), i, np.float32)} for i, k in enumerate(AGENT_FIELDS)}
     checkpoint.save_tree(run_dir, "params", 7, params)
     os.makedirs(os.path.join(run_dir, "checkpoints", "7"), exist_ok=True)
@@ -202,13 +207,8 @@ def test_suite_variant_records_its_env_overrides_and_refuses_another(tmp_path, m
   """`reproduce --suite cpu --env couple_unscored=true`: every run and worker gets the
   override, a folder started with other overrides is not resumed into it, and bad keys fail
   before any training."""
-  seen, fake = [], _fake_train([])
-
-  def train(run, run_dir, progress=True):
-    seen.append(run)
-    return fake(run, run_dir, progress)
-
-  monkeypatch.setattr(suite, "train_and_evaluate", train)
+  seen = []
+  monkeypatch.setattr(suite, "train_and_evaluate", _fake_train([], seen))
   assert suite.run_suite("cpu", str(tmp_path), only="door-imp-hrl-s0", progress=False,
                          env_overrides={"couple_unscored": True}) == 0  # fmt: skip
   assert seen and seen[0].env_overrides == {"couple_unscored": True}
@@ -290,13 +290,8 @@ def test_suite_sac_variant_reaches_every_run_and_worker_and_is_not_resumed_as_an
   SAC settings (the GPU suite keeps its GPU_SAC), reaches the `--jobs` worker's command line,
   fails on a bad key before any training, and a folder begun with other SAC settings is refused
   with what differs."""
-  seen, fake = [], _fake_train([])
-
-  def train(run, run_dir, progress=True):
-    seen.append(run)
-    return fake(run, run_dir, progress)
-
-  monkeypatch.setattr(suite, "train_and_evaluate", train)
+  seen = []
+  monkeypatch.setattr(suite, "train_and_evaluate", _fake_train([], seen))
   lr = {"policy_learning_rate": 1e-4}
   assert suite.run_suite("cpu", str(tmp_path), only="door-imp-hrl-s0", progress=False,
                          sac_overrides=lr) == 0  # fmt: skip
