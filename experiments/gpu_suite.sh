@@ -40,8 +40,9 @@
 #                  policy keeps its success.
 #                  Six reproduce processes on one GPU.
 #                  LONG_PIECE=lr-bg: the same replicas for Adam 1e-4 (policy, critics,
-#                  temperatures) beside today's 3e-4 (session 18: does a policy keep its
-#                  success with slower updates?). Four reproduce processes.
+#                  temperatures) and for 1e-4 on the policy and temperatures alone (critics
+#                  at 3e-4) beside today's 3e-4 (session 18: does a policy keep its success
+#                  with slower updates, and at what cost in time to it?). Six processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
@@ -181,7 +182,8 @@ case $PIECE in
       w03 "--env couple_unscored=false" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
-      "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" ;;
+      "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
+      pi1e-4 "--sac policy_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" ;;
   long-start)
     setsid nohup bash experiments/gpu_suite.sh "${LONG_PIECE:-long-bg}" >$W/long-bg.out 2>&1 \
       </dev/null &
