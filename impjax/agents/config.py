@@ -166,6 +166,8 @@ def cpu() -> SACConfig:
   temperature rises during the entropy phase (to 14-19: the near-uniform target needs alpha of
   the size of the Q gaps) and falls back by itself after it (1.5-1.8); plain critics without
   the cap had collapsed after success (session 3: a Lift run from 91 % to 6 %).
+  Adam stays at 3e-4: 1e-4 (MAPLE steps at 3e-5) delayed Lift's first 90 % (s1 126,976 env
+  steps against 65,536) and did not steady the curve after it (docs/data/cpu-2026-12-20/lr/).
   """
   return fast().replace(
     updates_per_epoch=128,
