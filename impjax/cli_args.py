@@ -9,20 +9,23 @@ from collections.abc import Callable, Iterable
 from impjax.validation import frozen
 
 
+def as_flag(dest: str) -> str:
+  """An argparse dest as its command-line flag: ``num_envs`` -> ``--num-envs``."""
+  return "--" + dest.replace("_", "-")
+
+
 def given_options(
   args: argparse.Namespace,
   add_arguments: Callable[[argparse.ArgumentParser], None],
   names: Iterable[str],
 ) -> list[str]:
   """Which of the options `names` (dests) `args` holds away from their defaults in the parser
-  `add_arguments` builds, as flags (`--num-envs`), in the order of `names` (names the parser
-  does not define are skipped): the options a mode would otherwise ignore silently."""
+  `add_arguments` builds, in the order of `names` (names the parser does not define are
+  skipped): the options a mode would otherwise ignore silently."""
   parser = argparse.ArgumentParser()
   add_arguments(parser)
   defaults = vars(parser.parse_args([]))
-  return [
-    "--" + k.replace("_", "-") for k in names if k in defaults and getattr(args, k) != defaults[k]
-  ]
+  return [k for k in names if k in defaults and getattr(args, k) != defaults[k]]
 
 
 def parse_overrides(items: list[str], what: str) -> dict:

@@ -135,12 +135,13 @@ SUITE_ONLY_OPTIONS = ("suite_only", "export", "jobs")
 def misplaced_options(args: argparse.Namespace) -> list[str]:
   """The options given away from their defaults that do not apply: with `--suite`, those the
   suite fixes; without it, the suite-only ones. As flags (`--num-envs`), in parser order."""
-  from impjax.cli_args import given_options
+  from impjax.cli_args import as_flag, given_options
 
   if args.suite is None:
-    return given_options(args, add_arguments, SUITE_ONLY_OPTIONS)
-  fixed = [k for k in vars(args) if k not in SUITE_OPTIONS]
-  return given_options(args, add_arguments, fixed)
+    names = SUITE_ONLY_OPTIONS
+  else:
+    names = [k for k in vars(args) if k not in SUITE_OPTIONS]
+  return [as_flag(k) for k in given_options(args, add_arguments, names)]
 
 
 def _split(text: str) -> list[str]:

@@ -134,9 +134,13 @@ def finished(run_dir: str) -> bool:
   return finished_result(run_dir) is not None
 
 
-def variant_differences(cfg: dict[str, Any], requested: dict[str, Any]) -> dict[str, tuple]:
-  """The env settings in which the run a folder's config.json (`cfg`) records differs from the
-  suite variant's, ``{key: (recorded, expected)}`` (``None`` where one side has no value).
+def variant_differences(
+  cfg: dict[str, Any], requested: dict[str, Any], sac_requested: dict[str, Any] | None = None
+) -> dict[str, tuple]:
+  """The settings in which the run a folder's config.json (`cfg`) records differs from the
+  suite variant's, ``{key: (recorded, expected)}`` (``None`` where one side has no value): the
+  env settings, and under ``sac_overrides`` the SAC overrides if they differ from
+  `sac_requested` (none when not given; a record without them had none).
 
   Expected: the `requested` overrides, and today's defaults for the settings every run records
   (`train_run.RECORDED_ENV_KEYS`; legacy records' values filled in as
@@ -155,11 +159,15 @@ def variant_differences(cfg: dict[str, Any], requested: dict[str, Any]) -> dict[
   # A recorded setting older records lack (Door's grasp range) is not compared.
   unrecorded = set(train_run.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
   keys = (set(recorded) | set(expected)) - unrecorded
-  return {
+  differences = {
     k: (recorded.get(k), expected.get(k))
     for k in sorted(keys)
     if k not in recorded or k not in expected or frozen(recorded[k]) != frozen(expected[k])
   }
+  recorded_sac, sac_requested = cfg.get("sac_overrides") or {}, sac_requested or {}
+  if frozen(recorded_sac) != frozen(sac_requested):
+    differences["sac_overrides"] = (recorded_sac, sac_requested)
+  return differences
 
 
 def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) -> dict[str, Any]:
@@ -174,10 +182,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
     cfg = run_config(run)
   else:
     cfg = checkpoint.read_config(run_dir)
-    differences = variant_differences(cfg, run.env_overrides)
-    recorded_sac = cfg.get("sac_overrides", {})
-    if frozen(recorded_sac) != frozen(run.sac_overrides):
-      differences["sac_overrides"] = (recorded_sac, run.sac_overrides)
+    differences = variant_differences(cfg, run.env_overrides, run.sac_overrides)
     if differences:
       listed = ", ".join(f"{k} {a!r} (this suite: {b!r})" for k, (a, b) in differences.items())
       raise ValueError(

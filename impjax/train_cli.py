@@ -13,7 +13,7 @@ import argparse
 import os
 
 from impjax import validation as v
-from impjax.cli_args import given_options, parse_overrides
+from impjax.cli_args import as_flag, given_options, parse_overrides
 from impjax.train_run import _error, build_configs, check_devices, train_run  # noqa: F401
 from impjax.validation import frozen
 
@@ -32,10 +32,10 @@ DEFAULTS = dict(
 )
 
 
-# The options that define a run (config.json); a resumed run keeps its own.
+# The options that define a run as config.json fields of the same name (a resumed run keeps
+# its own); --env, --sac, --beta and --gamma are compared with its recorded overrides.
 RUN_SETTINGS = (
   "task", "method", "preset", "num_envs", "seed", "eval_every", "eval_every_steps", "eval_envs",
-  "beta", "gamma", "env", "sac",
 )  # fmt: skip
 
 
@@ -197,13 +197,11 @@ def resume_conflicts(args: argparse.Namespace, saved: dict) -> list[str]:
   """The run settings given on a `--resume` command line that differ from the run's config.json
   (`saved`), as 'FLAG VALUE (the run's: VALUE)'; those that agree (`--task lift` naming the
   folder) are fine. Without this check they would be ignored silently."""
-  conflicts = []
-  for flag in given_options(args, add_arguments, RUN_SETTINGS):
-    key = flag[2:].replace("-", "_")
-    if key in ("env", "sac", "beta", "gamma"):
-      continue
-    if getattr(args, key) != saved.get(key):
-      conflicts.append(f"{flag} {getattr(args, key)} (the run's: {saved.get(key)})")
+  conflicts = [
+    f"{as_flag(key)} {getattr(args, key)} (the run's: {saved.get(key)})"
+    for key in given_options(args, add_arguments, RUN_SETTINGS)
+    if getattr(args, key) != saved.get(key)
+  ]
   env = parse_overrides(args.env, "env")
   env.update({k: getattr(args, k) for k in ("beta", "gamma") if getattr(args, k) is not None})
   for what, given, recorded in (
