@@ -93,7 +93,7 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
   XLA_PYTHON_CLIENT_MEM_FRACTION=${MEMF:-0.45} timeout $((limit + 200)) python3 -m impjax.cli reproduce \
     "${common[@]}" --time-limit "$limit" --out $W/$b $B_ARGS >$W/$b.log 2>&1 &
   wait
-  tail -5 $W/$a.log $W/$b.log
+  tail -n 5 $W/$a.log $W/$b.log
 }
 
 long_train() {  # task method: one long Wipe/Cleanup run, then its 100-episode eval
@@ -109,6 +109,14 @@ long_train() {  # task method: one long Wipe/Cleanup run, then its 100-episode e
 long_status() {
   for f in $W/*.log; do echo "== $f"; tail -2 "$f" | cut -c1-220; done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
+}
+long_wipe_cleanup() {  # the four Wipe/Cleanup x IMP-HRL/MAPLE runs, detached together
+  for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
+}
+detached_done() {  # a detached piece's end: every run finished, the marker long-wait polls for
+  wait
+  touch $W/ALL_DONE
+  exit 0
 }
 LONG_LIMIT=${LONG_LIMIT:-1300}
 
@@ -129,9 +137,7 @@ variant_replicas() {  # NAME ARGS [NAME ARGS ...]: IMP-HRL `cpu`-preset replicas
       reproduce "${pc[@]}" --tasks lift --seeds 6 --env-steps 300000 "${args[@]}" \
       --time-limit $LONG_LIMIT --out $W/lift-$variant >$W/lift-$variant.log 2>&1 &
   done
-  wait
-  touch $W/ALL_DONE
-  exit 0
+  detached_done
 }
 
 case $PIECE in
@@ -139,20 +145,15 @@ case $PIECE in
     MEMF=0.12 A_ARGS="--tasks door --methods imp-hrl --sac q_layer_norm=true" \
     B_ARGS="--tasks door --methods maple --sac q_layer_norm=true" \
       run2 500 door-imp-hrl door-maple &
-    for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
-    wait
-    touch $W/ALL_DONE
-    exit 0 ;;
+    long_wipe_cleanup
+    detached_done ;;
   wc-bg)  # the detached job of LONG_PIECE=wc-bg long-start: long-bg without its Door pair
-    for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
-    wait
-    touch $W/ALL_DONE
-    exit 0 ;;
+    long_wipe_cleanup
+    detached_done ;;
   suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start
     timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli reproduce --suite gpu --jobs 6 \
       --suite-only "${SUITE_ONLY:-door}" --out $W/suite-gpu --no-progress >$W/suite-gpu.log 2>&1
-    touch $W/ALL_DONE
-    exit 0 ;;
+    detached_done ;;
   preset-bg)  # the detached job of LONG_PIECE=preset-bg long-start
     pc=(--preset cpu --num-envs 32 --curve-episodes 32 --success-episodes 100
       --force-episodes 100 --success-target 0.9 --no-progress)
@@ -174,9 +175,7 @@ case $PIECE in
           --out $W/lift-$m-$range >$W/lift-$m-$range.log 2>&1 &
       done
     done
-    wait
-    touch $W/ALL_DONE
-    exit 0 ;;
+    detached_done ;;
   coupling-bg)  # the detached job of LONG_PIECE=coupling-bg long-start
     variant_replicas default "" w01 "--env couple_unscored=false --env coupling_weight=0.1" \
       w03 "--env couple_unscored=false" ;;
