@@ -257,6 +257,11 @@ class PandaPrimitiveEnv:
     """Returns (reward in [0, 1] before scaling, success 0/1, updated task info)."""
     raise NotImplementedError
 
+  def task_stages(self, state: State) -> dict[str, jax.Array]:
+    """Bools of the task's intermediate stages at ``state`` (its success excluded), in the order
+    a solution passes them; ``impjax eval`` reports the fraction of episodes reaching each."""
+    return {}
+
   def keypoints(self, data: mjx.Data, info: dict) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Affordance keypoints for every global primitive id.
 

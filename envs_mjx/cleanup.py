@@ -170,6 +170,16 @@ class CleanupEnv(PandaPrimitiveEnv):
     success = ((in_bin > 0) & (d_push <= TARGET_RADIUS)).astype(jnp.float32)
     return reward, success, {}
 
+  def task_stages(self, state):
+    data, info = state.data, state.info
+    lifted = self.can_pos(data)[2] >= info["table_z"] + CAN_HALF[2] + 0.05
+    return {
+      "jello_at_target": self.jello_to_target(data) <= TARGET_RADIUS,
+      "can_grasped": self.grasped(data) > 0.5,
+      "can_lifted_5cm": lifted & (self.grasped(data) > 0.5),
+      "can_in_bin": self.in_bin(data, info) > 0.5,
+    }
+
   def keypoints(self, data, info):
     # MAPLE Cleanup: grasp at the can (tau 0.03), push at the jello box (tau [.12, .12, .04]),
     # reach above the box (+0.15 m, tau 0.06).

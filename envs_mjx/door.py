@@ -32,6 +32,7 @@ DOOR_YAW_RANGE = (-0.25, 0.0)  # MAPLE: (-pi/2 - 0.25, -pi/2) about its nominal 
 LATCH_RELEASE = 0.35  # rad of lever turn that frees the door
 LATCH_CATCH = 0.05  # rad: the latch only catches a (nearly) closed door
 DOOR_SUCCESS = np.deg2rad(30.0)
+DOOR_STAGE = np.deg2rad(10.0)  # past the latch's catch: the door is on its way
 HANDLE_SUCCESS = 0.15  # m of grip-point displacement
 
 
@@ -143,6 +144,11 @@ class DoorEnv(PandaPrimitiveEnv):
       + 0.25 * jnp.clip(hinge / DOOR_SUCCESS, 0.0, 1.0)
     )
     return jnp.where(success > 0, 1.0, shaped), success, {}
+
+  def task_stages(self, state):
+    data = state.data
+    lever, hinge = jnp.abs(data.qpos[self._handle_q]), data.qpos[self._hinge_q]
+    return {"latch_released": lever >= LATCH_RELEASE, "door_open_10deg": hinge >= DOOR_STAGE}
 
   def keypoints(self, data, info):
     # MAPLE Door: grasp at the handle (tau 0.06); reach none (exempt); push [] (always 0).

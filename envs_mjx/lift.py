@@ -20,6 +20,7 @@ from impjax.primitives import PrimitiveConfig
 
 CUBE_HALF = 0.02
 LIFT_SUCCESS = 0.20
+MAPLE_LIFT_SUCCESS = 0.04  # robosuite's Lift `_check_success`
 LIFT_WEIGHT = 0.25  # shaping for height while grasped, below the success height
 REACH_KP_HEIGHT = 0.28  # reach keypoint above the table (m): its box clears the success height
 SUCCESS_VALUE = 2.75  # the reward on success before normalisation (shaped terms <= 1.5)
@@ -104,6 +105,12 @@ class LiftEnv(PandaPrimitiveEnv):
     success = (lift >= LIFT_SUCCESS).astype(jnp.float32)
     reward = lift_reward(jnp.linalg.norm(ee - cube), self.grasped(data), lift)
     return reward, success, {}
+
+  def task_stages(self, state):
+    # MAPLE's own Lift success is a 4 cm lift: reported beside the paper's 0.20 m.
+    data, info = state.data, state.info
+    lift = self.cube_pos(data)[2] - (info["table_z"] + CUBE_HALF)
+    return {"grasped": self.grasped(data) > 0.5, "lifted_4cm": lift >= MAPLE_LIFT_SUCCESS}
 
   def keypoints(self, data, info):
     cube = self.cube_pos(data)

@@ -75,6 +75,11 @@ class ToyPrimitiveEnv:
     metrics = {"success": jnp.zeros(()), "max_contact_force": jnp.zeros(())}
     return State(data, self._obs(features, t), jnp.zeros(()), jnp.zeros(()), metrics, info)
 
+  def task_stages(self, state: State) -> dict[str, jax.Array]:
+    """``rewarded_called``: the rewarded primitive is running (success needs it, hit or miss)."""
+    d = state.data
+    return {"rewarded_called": (d["t"] > 0) & (d["primitive"] == self.rewarded_primitive)}
+
   def control_step(self, state: State, action: jax.Array) -> State:
     d = state.data
     needs = state.info["needs_action"]

@@ -174,6 +174,14 @@ class WipeEnv(PandaPrimitiveEnv):
     )
     return (shaped + force_term) / 1.5, success, new
 
+  def task_stages(self, state):
+    frac, _, _ = self.stain_stats(state.info)
+    return {
+      "table_contact": self.tool_contact(state.data) > 0.5,
+      "wiped_half": frac >= 0.5,
+      "wiped_90pct": frac >= 0.9,
+    }
+
   def keypoints(self, data, info):
     # MAPLE Wipe: reach and push at the centroid of the markers left, tau [.15, .25, .03].
     _, centroid, _ = self.stain_stats(info)

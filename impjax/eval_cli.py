@@ -24,6 +24,20 @@ def format_sequence(names: list[str]) -> str:
   return " -> ".join(parts)
 
 
+def stage_fractions(stages: dict, success) -> tuple[dict[str, float], dict[str, float]]:
+  """The fraction of all episodes, and of the failed ones (NaN if none failed), that reached
+  each of the env's `task_stages`: where the failures stop on the way to success."""
+  import numpy as np
+
+  failed = ~np.asarray(success, bool)
+  reached = {k: float(np.mean(v)) for k, v in stages.items()}
+  of_failed = {
+    k: float(np.mean(np.asarray(v)[failed])) if failed.any() else float("nan")
+    for k, v in stages.items()
+  }
+  return reached, of_failed
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("run_dir", help="a run folder made by impjax train")
   p.add_argument("--episodes", type=int, default=100)
@@ -75,6 +89,7 @@ def evaluate_run(
       [names[i] for i in s] for s in metrics.failed_sketches(out["primitive_sequence"], success)
     ],
   }
+  result["stages"], result["stages_failed"] = stage_fractions(out["stages"], success)
   if "mean_stiffness" in out:
     result["mean_stiffness"] = [float(v) for v in np.mean(out["mean_stiffness"], axis=0)]
   return result
@@ -111,6 +126,12 @@ def run(args: argparse.Namespace) -> int:
     k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
     print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
   print(f"  mean return         {r['mean_episode_return']:.2f}")
+  if r["stages"]:
+    reached = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["stages"].items())
+    print(f"  stages reached      {reached}")
+    if math.isfinite(next(iter(r["stages_failed"].values()))):
+      failed = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["stages_failed"].items())
+      print(f"    of failed ones    {failed}")
   if r["sample_sequences"]:
     print("  sample primitive sequences:")
   for s in r["sample_sequences"]:

@@ -88,8 +88,29 @@ def test_evaluator_first_episode():
   cut = out["calls_to_success"]
   np.testing.assert_array_equal(cut > 0, out["success"] > 0.5)
   assert np.all(cut <= out["primitive_calls"])
+  # The stage of the toy: primitive 2 chosen in the episode (read from the sequences here).
+  called = out["stages"]["rewarded_called"]
+  np.testing.assert_array_equal(called, (seq == 2).any(1))
+  assert np.all(called[out["success"] > 0.5])
   summary = acting.summarize_eval(out)
   assert summary["eval/finished_fraction"] == 1.0
+  assert summary["eval/stage/rewarded_called"] == pytest.approx(called.mean())
+
+
+def test_evaluator_stage_is_reached_exactly_where_the_policy_calls_its_primitive():
+  # One policy, the toy's stage moved to each primitive in turn: reached iff that primitive
+  # is in the episode's sequence, so across the three both outcomes occur.
+  nets = networks.make_hybrid_sac_networks(3, 3, 2, (8,), (8,))
+  params = nets.policy_network.init(jax.random.PRNGKey(3))
+  seen = set()
+  for k in range(3):
+    env = dataclasses.replace(ENV, rewarded_primitive=k)
+    evaluate = acting.make_evaluator(env, nets, num_envs=6, num_control_steps=8)
+    out = jax.device_get(evaluate(params, jax.random.PRNGKey(2)))
+    called = out["stages"]["rewarded_called"]
+    np.testing.assert_array_equal(called, (out["primitive_sequence"] == k).any(1))
+    seen.update(called.tolist())
+  assert seen == {True, False}
 
 
 @dataclasses.dataclass(frozen=True)

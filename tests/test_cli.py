@@ -137,6 +137,23 @@ def test_best_eval_tracking(tmp_path):
   assert run_logging.best_success(run_logging.logged_rows(str(tmp_path / "none"))) == -math.inf
 
 
+def test_stage_fractions_of_all_and_of_the_failed_episodes():
+  import math
+
+  import numpy as np
+
+  from impjax.eval_cli import stage_fractions
+
+  success = np.array([True, False, False, True])
+  stages = {"grasped": np.array([True, True, False, True]), "lifted": np.array([1, 0, 0, 1], bool)}
+  reached, failed = stage_fractions(stages, success)
+  assert reached == {"grasped": 0.75, "lifted": 0.5}
+  assert failed == {"grasped": 0.5, "lifted": 0.0}  # of episodes 1 and 2
+  _, none_failed = stage_fractions(stages, np.ones(4, bool))
+  assert all(math.isnan(v) for v in none_failed.values())
+  assert stage_fractions({}, success) == ({}, {})
+
+
 def test_eval_best_without_best_params_is_an_error(tmp_path):
   import dataclasses
 

@@ -69,8 +69,9 @@ def test_reach_hits_random_targets(lift):
   assert rate >= 0.95, f"reach hit rate {rate:.2f}"
 
 
-def _grasp_then_reach(lift, reach_z):
-  """A scripted grasp of the cube, then one reach straight up to ``reach_z(table_z)``."""
+def _grasp_then_reach(lift, reach_z, stages=None):
+  """A scripted grasp of the cube, then one reach straight up to ``reach_z(table_z)``; given a
+  list ``stages``, appends the env's `task_stages` after each of the two calls."""
   env, reset, step = lift
   cfg = env.config.primitives
   state = reset(jax.random.split(jax.random.PRNGKey(7), N))
@@ -85,12 +86,16 @@ def _grasp_then_reach(lift, reach_z):
   )
   state = step(state, _action(env, "grasp", params, _k_norm(150.0, env)))
   assert np.all(np.asarray(state.info["prim"].prim_id) == GRASP)
+  if stages is not None:
+    stages.append(jax.device_get(jax.vmap(env.task_stages)(state)))
   target = cube.copy()
   target[:, 2] = reach_z(np.asarray(state.info["table_z"]))
   params = _norm(target - origin, cfg.xyz_bounds)
   state = step(state, _action(env, "reach", params, _k_norm(150.0, env)))
   lifted = np.asarray(state.data.xpos[:, env._cube_body, 2]) - np.asarray(state.info["table_z"])
   assert np.all(np.asarray(state.metrics["unstable"]) == 0)
+  if stages is not None:
+    stages.append(jax.device_get(jax.vmap(env.task_stages)(state)))
   return np.asarray(state.metrics["success"]), lifted
 
 
@@ -115,9 +120,16 @@ def test_one_reach_parameter_is_one_height_above_every_table(lift):
 
 
 def test_scripted_grasp_then_reach_lifts_cube(lift):
-  success, lifted = _grasp_then_reach(lift, lambda table_z: np.full_like(table_z, 1.08))
+  stages = []
+  success, lifted = _grasp_then_reach(lift, lambda table_z: np.full_like(table_z, 1.08), stages)
   assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f}"
   assert np.mean(lifted >= 0.2 + 0.02) >= 0.9  # still up at the end, not only at one instant
+  # The stages `impjax eval` reports: held after the grasp, not yet 4 cm up (MAPLE's success);
+  # after the reach, held and 4 cm up exactly where the cube's centre is 2 + 4 cm over the table.
+  after_grasp, after_reach = stages
+  assert np.mean(after_grasp["grasped"]) >= 0.9 and not after_grasp["lifted_4cm"].any()
+  np.testing.assert_array_equal(after_reach["lifted_4cm"], lifted - 0.02 >= 0.04)
+  assert np.all(after_reach["grasped"][success > 0.5])
 
 
 def test_a_reach_to_the_floor_of_lifts_keypoint_box_succeeds(lift):

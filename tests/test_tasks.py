@@ -176,6 +176,27 @@ def test_scripted_solution_succeeds(task, threshold):
   assert np.all(S._np(states.info["steps"]) <= harness(task).env.config.horizon)
 
 
+# The stages a scripted solution leaves behind where it succeeded (its last calls keep them).
+FINAL_STAGES = {
+  "door": ("door_open_10deg",),
+  "wipe": ("wiped_half", "wiped_90pct"),
+  "cleanup": ("jello_at_target", "can_in_bin"),
+}
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_task_stages_start_unreached_and_stay_reached_after_a_scripted_success(task):
+  h = harness(task)
+  start = jax.device_get(jax.vmap(h.env.task_stages)(h.initial))
+  assert start and not any(np.any(v) for v in start.values())
+  end = jax.device_get(jax.vmap(h.env.task_stages)(h.scripted))
+  success = S._np(h.scripted.metrics["success"]) > 0.5
+  for name in FINAL_STAGES[task]:
+    assert np.all(end[name][success]), name
+  if task == "cleanup":  # success is exactly both of them (the can and the box stay put)
+    np.testing.assert_array_equal(success, end["jello_at_target"] & end["can_in_bin"])
+
+
 # ---- Door ------------------------------------------------------------------------------------
 def test_door_stays_shut_unless_the_latch_is_released():
   h = harness("door")

@@ -133,10 +133,14 @@ class _EvalCarry:
   sequence: jax.Array  # [N, T] primitive ids, -1 padded
   stiffness_sum: jax.Array  # [N, A] summed over the episode's control steps (zeros if none)
   running: jax.Array  # [N] index of the primitive running (latched at its decision)
+  stages: dict[str, jax.Array]  # name -> [N] bool: the task stage was reached in the episode
 
 
-def _eval_carry0(state: Any, num_envs: int, num_control_steps: int) -> _EvalCarry:
-  """The evaluator's scan carry at the first control step (fresh resets ``state``)."""
+def _eval_carry0(
+  state: Any, num_envs: int, num_control_steps: int, stages: tuple[str, ...] = ()
+) -> _EvalCarry:
+  """The evaluator's scan carry at the first control step (fresh resets ``state``; ``stages``:
+  the names of the env's `task_stages`)."""
   return _EvalCarry(
     env_state=state,
     active=jnp.ones((num_envs,), bool),
@@ -151,6 +155,7 @@ def _eval_carry0(state: Any, num_envs: int, num_control_steps: int) -> _EvalCarr
       (num_envs,) + state.info.get("stiffness", jnp.zeros((num_envs, 1))).shape[1:]
     ),
     running=jnp.zeros((num_envs,), jnp.int32),
+    stages={k: jnp.zeros((num_envs,), bool) for k in stages},
   )
 
 
@@ -173,6 +178,7 @@ def _eval_outputs(carry: _EvalCarry, trace: Any) -> dict[str, jax.Array]:
     "primitive_sequence": carry.sequence,
     "calls_to_success": carry.calls_to_success,
     "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
+    "stages": carry.stages,
   }
 
 
@@ -208,7 +214,8 @@ def make_evaluator(
     key_reset, key_roll = jax.random.split(key)
     state = batched(env, "reset")(jax.random.split(key_reset, num_envs))
     state = set_info(state, info or {})
-    carry = _eval_carry0(state, num_envs, num_control_steps)
+    stage_fn = batched(env, "task_stages")
+    carry = _eval_carry0(state, num_envs, num_control_steps, tuple(stage_fn(state)))
 
     def body(c: _EvalCarry, step_key):
       s = c.env_state
@@ -238,6 +245,9 @@ def make_evaluator(
         stiffness_sum=c.stiffness_sum
         + jnp.where(c.active[:, None], ns.info.get("stiffness", c.stiffness_sum), 0.0),
         running=running,
+        stages={
+          k: c.stages[k] | (c.active & v) for k, v in stage_fn(ns).items()
+        },  # the step that ends an episode counts, as for success
       )
       if not record_trace:
         return new, None
@@ -272,6 +282,7 @@ def summarize_eval(result: dict[str, Any], prefix: str = "eval/") -> dict[str, f
     else float("nan"),
     f"{prefix}max_contact_force_mean": float(force.mean()),
     f"{prefix}finished_fraction": float(np.mean(r["finished"])),
+    **{f"{prefix}stage/{k}": float(np.mean(v)) for k, v in r.get("stages", {}).items()},
   }
 
 
