@@ -39,8 +39,9 @@ for xy_err in (0.0, 0.01, 0.02):
     held = _np(jax.vmap(env.grasped)(states.data))
     states = run_script(env, states, [up_call, up_call], step)
     succ = _np(states.metrics["success"])
+    off_xy = 100 * np.linalg.norm(d[:, :2], axis=1).mean()
     print(
-      f"xy error {100 * xy_err:.0f} cm, K {k:5.0f}: EE site ended xy {100 * np.linalg.norm(d[:, :2], axis=1).mean():.1f}"
+      f"xy error {100 * xy_err:.0f} cm, K {k:5.0f}: EE site ended xy {off_xy:.1f}"
       f" cm, z {100 * d[:, 2].mean():+.1f} cm from the cube centre; held {held.mean():.2f}, "
       f"success {succ.mean():.2f}",
       flush=True,
