@@ -22,7 +22,7 @@ step = jax.jit(jax.vmap(env.step))
 grasp_call, up_call, _ = lift_script(env)
 rng = np.random.default_rng(0)
 print(f"{n} envs per row; grasp goal 0.8 cm below the cube's centre")
-for xy_err in (0.0, 0.01, 0.02):
+for xy_err in (0.0, 0.01, 0.02, 0.025, 0.03):
   for k in (20.0, 40.0, 80.0, 150.0, 300.0):
     states = reset(jax.random.split(jax.random.PRNGKey(1), n))
     ang = rng.uniform(0, 2 * np.pi, n)
@@ -41,7 +41,7 @@ for xy_err in (0.0, 0.01, 0.02):
     succ = _np(states.metrics["success"])
     off_xy = 100 * np.linalg.norm(d[:, :2], axis=1).mean()
     print(
-      f"xy error {100 * xy_err:.0f} cm, K {k:5.0f}: EE site ended xy {off_xy:.1f}"
+      f"xy error {100 * xy_err:.1f} cm, K {k:5.0f}: EE site ended xy {off_xy:.1f}"
       f" cm, z {100 * d[:, 2].mean():+.1f} cm from the cube centre; held {held.mean():.2f}, "
       f"success {succ.mean():.2f}",
       flush=True,
