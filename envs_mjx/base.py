@@ -70,6 +70,10 @@ class TaskConfig:
   # 1 - w (1 - a_K): without it those calls score 1 at any stiffness, and they make the
   # episodes' max forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
   couple_unscored: bool = True
+  # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
+  # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
+  # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
+  coupling_box_scale: float = 1.0
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
@@ -132,6 +136,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "stiffness_aff_scale": v.NON_NEGATIVE,
   "coupling_weight": v.PROBABILITY,
   "couple_unscored": v.BOOL,
+  "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "skills": v.sequence_of(v.STRING, non_empty=True),
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),
@@ -471,7 +476,16 @@ class PandaPrimitiveEnv:
       a_k = affordance.stiffness_affordance(
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
-      a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight)
+      a_bonus = None  # MAPLE's box for the bonus too
+      if cfg.coupling_box_scale != 1.0:
+        a_bonus = affordance.position_affordance(
+          point,
+          points[prim_id],
+          mask[prim_id],
+          tau[prim_id] * cfg.coupling_box_scale,
+          cfg.aff_scale,
+        )
+      a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
       if cfg.couple_unscored:
         unscored = affordance.unscored_coupled_affordance(a_k, cfg.coupling_weight)
     else:

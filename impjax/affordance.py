@@ -47,9 +47,16 @@ COUPLING_WEIGHT = 0.3
 
 
 def coupled_affordance(
-  a_pos: jax.Array, a_stiff: jax.Array, weight: float = COUPLING_WEIGHT
+  a_pos: jax.Array,
+  a_stiff: jax.Array,
+  weight: float = COUPLING_WEIGHT,
+  a_pos_bonus: jax.Array | None = None,
 ) -> jax.Array:
   """``a_pos * (1 + w * a_K)``: a compliance bonus on top of MAPLE's position affordance.
+
+  ``a_pos_bonus`` (default ``a_pos``): the position affordance the bonus is scaled by, as
+  ``a_pos + w a_K a_pos_bonus``; a smaller keypoint box there (`TaskConfig.coupling_box_scale`)
+  pays compliance only where a placement is close, while the position term keeps MAPLE's box.
 
   SPEC's requirements: far from every keypoint (a_pos -> 0) the position term rules; a
   correctly placed primitive (a_pos = 1) is never worse off than under MAPLE (a >= a_pos at any
@@ -57,7 +64,9 @@ def coupled_affordance(
   the box lower stiffness scores higher (up to ``15 w`` a call, 4.5 at w = 0.3); one default
   for every task. The earlier ``a_pos (1 - w + w a_K)`` taxed perfect placement 3.4-5.7 a call.
   """
-  return a_pos * (1.0 + weight * a_stiff)
+  if a_pos_bonus is None:
+    return a_pos * (1.0 + weight * a_stiff)
+  return a_pos + weight * a_stiff * a_pos_bonus
 
 
 def unscored_coupled_affordance(a_stiff: jax.Array, weight: float = COUPLING_WEIGHT) -> jax.Array:

@@ -309,8 +309,10 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
 
 
 # The coupling of every run before config.json recorded it (session 17, 2026-12-18): the bonus at
-# w = 0.1 on the primitives a keypoint scores, none on the others.
+# w = 0.1 on the primitives a keypoint scores, none on the others, in MAPLE's whole keypoint box
+# (`coupling_box_scale`, recorded from session 19).
 LEGACY_COUPLING = {"coupling_weight": 0.1, "couple_unscored": False}
+LEGACY_COUPLING_BOX_SCALE = 1.0
 
 
 def recorded_env_overrides(cfg: dict) -> dict:
@@ -318,10 +320,11 @@ def recorded_env_overrides(cfg: dict) -> dict:
   and stiffness coupling it trained with.
 
   Runs record their frame (``primitive_frame``), grasp range (``grasp_push_xyz_bounds``) and
-  stiffness coupling (``coupling_weight``, ``couple_unscored``). Runs from before the frame
-  existed (no entry) trained in the "world" frame, Lift runs from before its own grasp range
-  with MAPLE's, and runs from before the coupling was recorded with w = 0.1 on the scored
-  primitives alone, so they resume and evaluate with those.
+  stiffness coupling (``coupling_weight``, ``couple_unscored``, ``coupling_box_scale``). Runs
+  from before the frame existed (no entry) trained in the "world" frame, Lift runs from before
+  its own grasp range with MAPLE's, runs from before the coupling was recorded with w = 0.1 on
+  the scored primitives alone, and runs from before the box scale with MAPLE's whole box, so
+  they resume and evaluate with those.
   """
   import envs_mjx
   from envs_mjx import lift
@@ -331,6 +334,7 @@ def recorded_env_overrides(cfg: dict) -> dict:
     overrides.setdefault("primitive_frame", "world")
     for key, value in LEGACY_COUPLING.items():
       overrides.setdefault(key, value)
+    overrides.setdefault("coupling_box_scale", LEGACY_COUPLING_BOX_SCALE)
   if cfg.get("task") == "lift":
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
   return overrides

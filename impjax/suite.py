@@ -362,7 +362,8 @@ def grasp_label(cfg: dict[str, Any]) -> str:
 
 
 def coupling_label(cfg: dict[str, Any]) -> str:
-  """'w 0.3, unscored too' / 'w 0.1': the stiffness coupling a run's config.json says it
+  """'w 0.3, unscored too' / 'w 0.1' (', bonus box x0.5' where `coupling_box_scale` is not 1):
+  the stiffness coupling a run's config.json says it
   trained with (records before it was recorded: w = 0.1, scored primitives only); 'none' for
   a method without it (MAPLE)."""
   from impjax import checkpoint, methods
@@ -372,7 +373,9 @@ def coupling_label(cfg: dict[str, Any]) -> str:
   env = checkpoint.recorded_env_overrides(cfg)
   if "coupling_weight" not in env:
     return "n/a"
-  return f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
+  label = f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
+  scale = env.get("coupling_box_scale", 1.0)
+  return label + (f", bonus box x{scale:g}" if scale != 1.0 else "")
 
 
 def run_labels(run_dir: str) -> dict[str, str]:

@@ -35,6 +35,7 @@ RECORDED_ENV_KEYS = (
   "grasp_push_xyz_bounds",
   "coupling_weight",
   "couple_unscored",
+  "coupling_box_scale",
 )
 
 
@@ -49,6 +50,7 @@ def with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
     overrides.setdefault("coupling_weight", env_config.coupling_weight)
     overrides.setdefault("couple_unscored", env_config.couple_unscored)
+    overrides.setdefault("coupling_box_scale", env_config.coupling_box_scale)
   return overrides
 
 

@@ -150,3 +150,20 @@ def test_heatmap_unscored_panel_values(tmp_path):
   out = tmp_path / "both.png"
   assert affordance_heatmap.main(["--out", str(out), "--couple-unscored", "--weight", "0.3"]) == 0
   assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_coupling_box_scale_pays_compliance_only_near_the_keypoint():
+  """``a_pos + w a_K a_bonus``: with the bonus's box at half MAPLE's 3 cm, a grasp 2.5 cm off
+  keeps MAPLE's position term (1) and earns the bonus scaled by 1 - tanh(10 * 1 cm)."""
+  point, kp = jnp.array([0.025, 0.0, 0.0]), jnp.zeros((1, 3))
+  mask = jnp.array([True])
+  a_pos = affordance.position_affordance(point, kp, mask, 0.03, 10.0)
+  a_bonus = affordance.position_affordance(point, kp, mask, 0.015, 10.0)
+  assert float(a_pos) == 1.0
+  assert float(a_bonus) == pytest.approx(1.0 - math.tanh(0.1), rel=1e-5)
+  a = affordance.coupled_affordance(a_pos, jnp.float32(0.8), 0.3, a_bonus)
+  assert float(a) == pytest.approx(1.0 + 0.3 * 0.8 * (1.0 - math.tanh(0.1)), rel=1e-5)
+  # The bonus box as MAPLE's gives today's formula; never below the position term alone.
+  same = affordance.coupled_affordance(jnp.float32(0.7), jnp.float32(0.4), 0.3, jnp.float32(0.7))
+  assert float(same) == pytest.approx(float(affordance.coupled_affordance(0.7, 0.4, 0.3)))
+  assert float(affordance.coupled_affordance(0.7, 0.4, 0.3, jnp.float32(0.0))) == pytest.approx(0.7)

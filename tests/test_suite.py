@@ -115,6 +115,12 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
     == "w 0.3, unscored too"
   )
   assert (
+    suite.coupling_label(
+      {"task": "lift", "method": "imp-hrl", "env_overrides": {**variant, "coupling_box_scale": 0.5}}
+    )
+    == "w 0.3, unscored too, bonus box x0.5"
+  )
+  assert (
     suite.coupling_label({"task": "door", "method": "maple", "env_overrides": variant}) == "none"
   )
   # Another part of the suite exported later: the table keeps the earlier rows.
