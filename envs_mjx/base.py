@@ -74,6 +74,9 @@ class TaskConfig:
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
   # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
   coupling_box_scale: float = 1.0
+  # lambda of that box's tanh fall-off (None: aff_scale, MAPLE's 10 per metre of L1 excess, at
+  # which 1 cm past the box still pays 90 %; 100 pays 24 % there).
+  coupling_box_decay: float | None = None
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
@@ -137,6 +140,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "coupling_weight": v.PROBABILITY,
   "couple_unscored": v.BOOL,
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
+  "coupling_box_decay": v.optional(v.NON_NEGATIVE),
   "skills": v.sequence_of(v.STRING, non_empty=True),
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),
@@ -477,13 +481,10 @@ class PandaPrimitiveEnv:
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
       a_bonus = None  # MAPLE's box for the bonus too
-      if cfg.coupling_box_scale != 1.0:
+      if cfg.coupling_box_scale != 1.0 or cfg.coupling_box_decay is not None:
+        decay = cfg.aff_scale if cfg.coupling_box_decay is None else cfg.coupling_box_decay
         a_bonus = affordance.position_affordance(
-          point,
-          points[prim_id],
-          mask[prim_id],
-          tau[prim_id] * cfg.coupling_box_scale,
-          cfg.aff_scale,
+          point, points[prim_id], mask[prim_id], tau[prim_id] * cfg.coupling_box_scale, decay
         )
       a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
       if cfg.couple_unscored:

@@ -44,7 +44,8 @@
 #                  at 3e-4) beside today's 3e-4 (session 18: does a policy keep its success
 #                  with slower updates, and at what cost in time to it?). Six processes.
 #                  LONG_PIECE=box-bg: the same replicas for the coupling's bonus box at half
-#                  MAPLE's (`--env coupling_box_scale=0.5`) beside today's whole box (session
+#                  MAPLE's falling off 10x as fast (`--env coupling_box_scale=0.5 --env
+#                  coupling_box_decay=100`) beside today's whole box (session
 #                  19: IMP-HRL's compliant grasps drop the cube when 2-2.5 cm off its centre;
 #                  Lift's 100-episode success is 94 % against MAPLE's 98 %), and MAPLE's
 #                  replicas. Six processes.
@@ -186,7 +187,8 @@ case $PIECE in
       w03 "--env couple_unscored=false" ;;
   box-bg)  # the detached job of LONG_PIECE=box-bg long-start
     # MAPLE's replicas beside them (a later --methods wins): the success it is compared with.
-    variant_replicas default "" box05 "--env coupling_box_scale=0.5" maple "--methods maple" ;;
+    variant_replicas default "" box05 "--env coupling_box_scale=0.5 --env coupling_box_decay=100" \
+      maple "--methods maple" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \

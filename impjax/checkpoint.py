@@ -310,9 +310,9 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
 
 # The coupling of every run before config.json recorded it (session 17, 2026-12-18): the bonus at
 # w = 0.1 on the primitives a keypoint scores, none on the others, in MAPLE's whole keypoint box
-# (`coupling_box_scale`, recorded from session 19).
+# (`coupling_box_scale`, `coupling_box_decay`, recorded from session 19).
 LEGACY_COUPLING = {"coupling_weight": 0.1, "couple_unscored": False}
-LEGACY_COUPLING_BOX_SCALE = 1.0
+LEGACY_COUPLING_BOX = {"coupling_box_scale": 1.0, "coupling_box_decay": None}
 
 
 def recorded_env_overrides(cfg: dict) -> dict:
@@ -320,7 +320,7 @@ def recorded_env_overrides(cfg: dict) -> dict:
   and stiffness coupling it trained with.
 
   Runs record their frame (``primitive_frame``), grasp range (``grasp_push_xyz_bounds``) and
-  stiffness coupling (``coupling_weight``, ``couple_unscored``, ``coupling_box_scale``). Runs
+  stiffness coupling (``coupling_weight``, ``couple_unscored``, ``coupling_box_*``). Runs
   from before the frame existed (no entry) trained in the "world" frame, Lift runs from before
   its own grasp range with MAPLE's, runs from before the coupling was recorded with w = 0.1 on
   the scored primitives alone, and runs from before the box scale with MAPLE's whole box, so
@@ -334,7 +334,8 @@ def recorded_env_overrides(cfg: dict) -> dict:
     overrides.setdefault("primitive_frame", "world")
     for key, value in LEGACY_COUPLING.items():
       overrides.setdefault(key, value)
-    overrides.setdefault("coupling_box_scale", LEGACY_COUPLING_BOX_SCALE)
+    for key, value in LEGACY_COUPLING_BOX.items():
+      overrides.setdefault(key, value)
   if cfg.get("task") == "lift":
     overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
   return overrides

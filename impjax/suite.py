@@ -374,8 +374,10 @@ def coupling_label(cfg: dict[str, Any]) -> str:
   if "coupling_weight" not in env:
     return "n/a"
   label = f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
-  scale = env.get("coupling_box_scale", 1.0)
-  return label + (f", bonus box x{scale:g}" if scale != 1.0 else "")
+  scale, decay = env.get("coupling_box_scale", 1.0), env.get("coupling_box_decay")
+  if scale != 1.0 or decay is not None:
+    label += f", bonus box x{scale:g}" + ("" if decay is None else f" decay {decay:g}")
+  return label
 
 
 def run_labels(run_dir: str) -> dict[str, str]:

@@ -36,6 +36,7 @@ RECORDED_ENV_KEYS = (
   "coupling_weight",
   "couple_unscored",
   "coupling_box_scale",
+  "coupling_box_decay",
 )
 
 
@@ -51,6 +52,7 @@ def with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
     overrides.setdefault("coupling_weight", env_config.coupling_weight)
     overrides.setdefault("couple_unscored", env_config.couple_unscored)
     overrides.setdefault("coupling_box_scale", env_config.coupling_box_scale)
+    overrides.setdefault("coupling_box_decay", env_config.coupling_box_decay)
   return overrides
 
 

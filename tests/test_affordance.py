@@ -163,6 +163,9 @@ def test_coupling_box_scale_pays_compliance_only_near_the_keypoint():
   assert float(a_bonus) == pytest.approx(1.0 - math.tanh(0.1), rel=1e-5)
   a = affordance.coupled_affordance(a_pos, jnp.float32(0.8), 0.3, a_bonus)
   assert float(a) == pytest.approx(1.0 + 0.3 * 0.8 * (1.0 - math.tanh(0.1)), rel=1e-5)
+  # Falling off 10x as fast (lambda 100): 1 cm past the inner box pays 1 - tanh(1) of the bonus.
+  steep = affordance.position_affordance(point, kp, mask, 0.015, 100.0)
+  assert float(steep) == pytest.approx(1.0 - math.tanh(1.0), rel=1e-5)
   # The bonus box as MAPLE's gives today's formula; never below the position term alone.
   same = affordance.coupled_affordance(jnp.float32(0.7), jnp.float32(0.4), 0.3, jnp.float32(0.7))
   assert float(same) == pytest.approx(float(affordance.coupled_affordance(0.7, 0.4, 0.3)))

@@ -116,9 +116,13 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   )
   assert (
     suite.coupling_label(
-      {"task": "lift", "method": "imp-hrl", "env_overrides": {**variant, "coupling_box_scale": 0.5}}
+      {
+        "task": "lift",
+        "method": "imp-hrl",
+        "env_overrides": {**variant, "coupling_box_scale": 0.5, "coupling_box_decay": 100.0},
+      }
     )
-    == "w 0.3, unscored too, bonus box x0.5"
+    == "w 0.3, unscored too, bonus box x0.5 decay 100"
   )
   assert (
     suite.coupling_label({"task": "door", "method": "maple", "env_overrides": variant}) == "none"

@@ -410,9 +410,12 @@ def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
     assert aff(h.env, name, stiff) == pytest.approx(1 - 0.3 * np.tanh(1.0), abs=1e-6)
   assert aff(coupled, "grasp", stiff) == pytest.approx(aff(uncoupled, "grasp", stiff))
   assert aff(uncoupled, "grasp", stiff) < 1.0  # the zero-parameter grasp is off the handle
-  # A smaller box for the bonus: the off-handle grasp earns less of it, never less than MAPLE.
-  near, maple = envs_mjx.make("door", coupling_box_scale=0.5), envs_mjx.make("door", method="maple")
-  assert aff(maple, "grasp", soft) < aff(near, "grasp", soft) < aff(h.env, "grasp", soft)
+  # A smaller, steeper box for the bonus: the grasp far off the handle keeps part of today's
+  # bonus (a_pos 0.25) but none of this one, and never scores below MAPLE.
+  near = envs_mjx.make("door", coupling_box_scale=0.5, coupling_box_decay=100.0)
+  maple = envs_mjx.make("door", method="maple")
+  assert aff(maple, "grasp", soft) < aff(h.env, "grasp", soft)
+  assert aff(near, "grasp", soft) == pytest.approx(aff(maple, "grasp", soft), abs=1e-6)
   assert aff(near, "atomic", stiff) == pytest.approx(aff(h.env, "atomic", stiff))
 
 
