@@ -49,6 +49,9 @@
 #                  19: IMP-HRL's compliant grasps drop the cube when 2-2.5 cm off its centre;
 #                  Lift's 100-episode success is 94 % against MAPLE's 98 %), and MAPLE's
 #                  replicas. Six processes.
+#                  LONG_PIECE=disc-bg: the same replicas at discount 0.95 (IMP-HRL and MAPLE)
+#                  beside today's 0.99 (session 19, CPU: Lift s2 first at 90 % at 96k instead of
+#                  178k, s1 at 76k instead of 66k). Six processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
@@ -189,6 +192,9 @@ case $PIECE in
     # MAPLE's replicas beside them (a later --methods wins): the success it is compared with.
     variant_replicas default "" box05 "--env coupling_box_scale=0.5 --env coupling_box_decay=100" \
       maple "--methods maple" ;;
+  disc-bg)  # the detached job of LONG_PIECE=disc-bg long-start
+    variant_replicas default "" g095 "--sac discount=0.95" \
+      maple-g095 "--methods maple --sac discount=0.95" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
