@@ -72,7 +72,7 @@ mkdir -p "$OUT"
 # optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
 # .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
 # also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
-# The tracked tree is 47.9 MB (2026-12-20, session 18; most world-frame params left it), so ~60 of
+# The tracked tree is 48.9 MB (2026-12-20, session 19; most world-frame params left it), so ~61 of
 # 67.1 MB go with a call: export new records' policies only, and watch the total.
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
