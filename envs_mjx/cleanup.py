@@ -172,11 +172,12 @@ class CleanupEnv(PandaPrimitiveEnv):
 
   def task_stages(self, state):
     data, info = state.data, state.info
+    grasped = self.grasped(data) > 0.5  # once: the pad-contact scan serves both stages
     lifted = self.can_pos(data)[2] >= info["table_z"] + CAN_HALF[2] + 0.05
     return {
       "jello_at_target": self.jello_to_target(data) <= TARGET_RADIUS,
-      "can_grasped": self.grasped(data) > 0.5,
-      "can_lifted_5cm": lifted & (self.grasped(data) > 0.5),
+      "can_grasped": grasped,
+      "can_lifted_5cm": lifted & grasped,
       "can_in_bin": self.in_bin(data, info) > 0.5,
     }
 
