@@ -308,36 +308,48 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
   return run.env, make_policy(run.params, deterministic=deterministic), run.config
 
 
-# The coupling of every run before config.json recorded it (session 17, 2026-12-18): the bonus at
-# w = 0.1 on the primitives a keypoint scores, none on the others, in MAPLE's whole keypoint box
-# (`coupling_box_scale`, `coupling_box_decay`, recorded from session 19).
-LEGACY_COUPLING = {"coupling_weight": 0.1, "couple_unscored": False}
-LEGACY_COUPLING_BOX = {"coupling_box_scale": 1.0, "coupling_box_decay": None}
+# The env settings every new run records in config.json, asked for or not (so that a later
+# default cannot change what a run's policy means or the reward it resumes with), each with the
+# value the runs from before it was recorded trained with: the "world" frame before the primitive
+# frame existed; Lift's grasp range MAPLE's (`lift.MAPLE_GRASP_BOUNDS`; the other tasks' ranges
+# never changed, so their older records are not compared on it: `LEGACY_LIFT_ONLY`); the bonus at
+# w = 0.1 on the primitives a keypoint scores, none on the others, before the coupling was
+# recorded (session 17, 2026-12-18); MAPLE's whole keypoint box before its scale and decay
+# (session 19).
+LEGACY_LIFT_ONLY = object()
+LEGACY_ENV_VALUES: dict[str, Any] = {
+  "primitive_frame": "world",
+  "grasp_push_xyz_bounds": LEGACY_LIFT_ONLY,
+  "coupling_weight": 0.1,
+  "couple_unscored": False,
+  "coupling_box_scale": 1.0,
+  "coupling_box_decay": None,
+}
+RECORDED_ENV_KEYS = tuple(LEGACY_ENV_VALUES)
+
+
+def legacy_env_values(task: str) -> dict[str, Any]:
+  """The recorded env settings' values for `task`'s runs from before each was recorded (none
+  for the toy, which has no table, frame or coupling)."""
+  import envs_mjx
+  from envs_mjx import lift
+
+  if task not in envs_mjx.names():
+    return {}
+  values = {k: v for k, v in LEGACY_ENV_VALUES.items() if v is not LEGACY_LIFT_ONLY}
+  if task == "lift":
+    values["grasp_push_xyz_bounds"] = [list(b) for b in lift.MAPLE_GRASP_BOUNDS]
+  return values
 
 
 def recorded_env_overrides(cfg: dict) -> dict:
   """The env overrides of a run folder's config.json, with the primitive frame, grasp range
-  and stiffness coupling it trained with.
-
-  Runs record their frame (``primitive_frame``), grasp range (``grasp_push_xyz_bounds``) and
-  stiffness coupling (``coupling_weight``, ``couple_unscored``, ``coupling_box_*``). Runs
-  from before the frame existed (no entry) trained in the "world" frame, Lift runs from before
-  its own grasp range with MAPLE's, runs from before the coupling was recorded with w = 0.1 on
-  the scored primitives alone, and runs from before the box scale with MAPLE's whole box, so
-  they resume and evaluate with those.
-  """
-  import envs_mjx
-  from envs_mjx import lift
-
+  and stiffness coupling it trained with (`RECORDED_ENV_KEYS`): what it records, else the
+  values of the runs from before it recorded them (`legacy_env_values`), so that they resume
+  and evaluate with those."""
   overrides = dict(cfg.get("env_overrides", {}))
-  if cfg.get("task") in envs_mjx.names():  # the table-top tasks (the toy has no frame)
-    overrides.setdefault("primitive_frame", "world")
-    for key, value in LEGACY_COUPLING.items():
-      overrides.setdefault(key, value)
-    for key, value in LEGACY_COUPLING_BOX.items():
-      overrides.setdefault(key, value)
-  if cfg.get("task") == "lift":
-    overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in lift.MAPLE_GRASP_BOUNDS])
+  for key, value in legacy_env_values(cfg.get("task")).items():
+    overrides.setdefault(key, value)
   return overrides
 
 

@@ -143,7 +143,7 @@ def variant_differences(
   `sac_requested` (none when not given; a record without them had none).
 
   Expected: the `requested` overrides, and today's defaults for the settings every run records
-  (`train_run.RECORDED_ENV_KEYS`; legacy records' values filled in as
+  (`checkpoint.RECORDED_ENV_KEYS`; legacy records' values filled in as
   `checkpoint.recorded_env_overrides` does), so a run begun under another default (the
   coupling before it changed) is not resumed as today's. Values compared frozen, as the configs
   compare them (config.json gives tuples back as lists)."""
@@ -157,7 +157,7 @@ def variant_differences(
     defaults = envs_mjx.default_config(task, **requested)
     expected = train_run.with_recorded_defaults(requested, defaults)
   # A recorded setting older records lack (Door's grasp range) is not compared.
-  unrecorded = set(train_run.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
+  unrecorded = set(checkpoint.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
   keys = (set(recorded) | set(expected)) - unrecorded
   differences = {
     k: (recorded.get(k), expected.get(k))

@@ -29,30 +29,22 @@ def _error(msg: str) -> int:
   return 2
 
 
-# The env settings every new run records in config.json, asked for or not.
-RECORDED_ENV_KEYS = (
-  "primitive_frame",
-  "grasp_push_xyz_bounds",
-  "coupling_weight",
-  "couple_unscored",
-  "coupling_box_scale",
-  "coupling_box_decay",
-)
-
-
 def with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
-  """A new run's env overrides plus the defaults it records: the primitive frame, the grasp
-  range and the stiffness coupling, so that a later default cannot change what the run's
-  policy means or the reward it resumes with."""
+  """A new run's env overrides plus today's defaults of the settings every run records
+  (`checkpoint.RECORDED_ENV_KEYS`: the primitive frame, the grasp range, the stiffness
+  coupling), so that a later default cannot change what the run's policy means or the reward
+  it resumes with."""
+  from impjax import checkpoint
+
   overrides = dict(overrides)
   if hasattr(env_config, "primitive_frame"):  # the table-top tasks (not the toy)
-    overrides.setdefault("primitive_frame", env_config.primitive_frame)
-    bounds = env_config.primitives.grasp_push_xyz_bounds
-    overrides.setdefault("grasp_push_xyz_bounds", [list(b) for b in bounds])
-    overrides.setdefault("coupling_weight", env_config.coupling_weight)
-    overrides.setdefault("couple_unscored", env_config.couple_unscored)
-    overrides.setdefault("coupling_box_scale", env_config.coupling_box_scale)
-    overrides.setdefault("coupling_box_decay", env_config.coupling_box_decay)
+    for key in checkpoint.RECORDED_ENV_KEYS:
+      # The grasp range is the primitives' setting; the others are the task's.
+      owner = env_config if hasattr(env_config, key) else env_config.primitives
+      value = getattr(owner, key)
+      overrides.setdefault(
+        key, [list(b) for b in value] if key == "grasp_push_xyz_bounds" else value
+      )
   return overrides
 
 

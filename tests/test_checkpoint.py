@@ -1,6 +1,7 @@
 """Run-folder checkpoints: round trip, zero-size leaves (MJX data has some), pruning."""
 
 import numpy as np
+import pytest
 
 import envs_mjx
 from impjax import checkpoint
@@ -48,14 +49,12 @@ def test_policy_only_params_restore_without_critics(tmp_path):
   # Smaller on disk than the full one; without `optional` a slim record is an error, not None.
   size = lambda d: sum(f.stat().st_size for f in (tmp_path / d).rglob("*") if f.is_file())  # noqa: E731
   assert size("slim") < size("full")
-  import pytest
 
   with pytest.raises(checkpoint.CheckpointReadError):
     checkpoint.restore_tree(str(tmp_path / "slim"), "params", 5, full)
 
 
 def test_missing_run_folder_is_explained(tmp_path):
-  import pytest
 
   with pytest.raises(FileNotFoundError, match="not a run folder"):
     checkpoint.read_config(str(tmp_path / "nope"))
@@ -66,8 +65,6 @@ def test_a_recorded_run_keeps_its_sac_settings_when_the_preset_changes(monkeypat
   today's preset: a preset whose defaults changed since (e.g. LayerNorm critics) must not
   change the networks or the temperature cap under a run half way through."""
   import dataclasses
-
-  import pytest
 
   from impjax.agents import config as sac_config
   from impjax.train_run import build_configs
@@ -130,3 +127,25 @@ def test_a_lift_run_recorded_before_its_grasp_range_evaluates_with_maples():
   bounds = [[0, 0, 0.82], [0, 0, 0.83]]
   new = {"task": "lift", "env_overrides": {"grasp_push_xyz_bounds": bounds}}
   assert checkpoint.recorded_env_overrides(new)["grasp_push_xyz_bounds"] == bounds
+
+
+@pytest.mark.parametrize("task", ["lift", "door", "wipe", "cleanup"])
+def test_every_recorded_env_setting_has_a_default_and_a_legacy_value(task):
+  """A new run records each of `RECORDED_ENV_KEYS` at today's default; a record without them
+  gets each one's legacy value, except the grasp range outside Lift (never changed there)."""
+  from impjax import train_run
+
+  cfg = envs_mjx.default_config(task)
+  recorded = train_run.with_recorded_defaults({}, cfg)
+  assert tuple(recorded) == checkpoint.RECORDED_ENV_KEYS
+  assert recorded["grasp_push_xyz_bounds"] == [
+    list(b) for b in cfg.primitives.grasp_push_xyz_bounds
+  ]
+  assert recorded["coupling_weight"] == cfg.coupling_weight
+  legacy = checkpoint.recorded_env_overrides({"task": task, "env_overrides": {}})
+  expected = set(checkpoint.RECORDED_ENV_KEYS) - (
+    {"grasp_push_xyz_bounds"} if task != "lift" else set()
+  )
+  assert set(legacy) == expected
+  # What a record holds wins over the legacy value.
+  assert checkpoint.recorded_env_overrides({"task": task, "env_overrides": recorded}) == recorded
