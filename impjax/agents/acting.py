@@ -215,7 +215,9 @@ def make_evaluator(
     state = batched(env, "reset")(jax.random.split(key_reset, num_envs))
     state = set_info(state, info or {})
     stage_fn = batched(env, "task_stages")
-    carry = _eval_carry0(state, num_envs, num_control_steps, tuple(stage_fn(state)))
+    # The stages reached start False; only their names are read here.
+    stage_names = tuple(jax.eval_shape(stage_fn, state))
+    carry = _eval_carry0(state, num_envs, num_control_steps, stage_names)
 
     def body(c: _EvalCarry, step_key):
       s = c.env_state
