@@ -54,8 +54,13 @@ ROW_LABELS = {
   "case3": "Case 3: stiffness action only",
 }
 NOT_RUN = "not run"
-# The paper's simulated success rates of IMP-HRL: the time-to-success targets (the GPU issue).
-PAPER_SUCCESS = {"lift": 1.0, "door": 1.0, "wipe": 0.86, "cleanup": 0.87}
+# The paper's simulated success rates (its Table "Success Rates", 20 runs each).
+PAPER_SIM_SUCCESS = {
+  "maple": {"lift": 1.0, "door": 1.0, "wipe": 0.42, "cleanup": 0.91},
+  "imp-hrl": {"lift": 1.0, "door": 1.0, "wipe": 0.86, "cleanup": 0.87},
+}
+# IMP-HRL's: the time-to-success targets (the GPU issue).
+PAPER_SUCCESS = PAPER_SIM_SUCCESS["imp-hrl"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
