@@ -118,6 +118,10 @@ long_train() {  # task method: one long Wipe/Cleanup run, then its 100-episode e
 long_status() {
   for f in $W/*.log; do echo "== $f"; tail -2 "$f" | cut -c1-220; done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
+  # Wipe/Cleanup curves so far against the paper (a table, $W/curves/*.png; they come back).
+  runs=$(for d in $W/wipe-* $W/cleanup-*; do [ -f "$d/metrics.jsonl" ] && echo "$d"; done)
+  [ -n "$runs" ] && python3 -m experiments.task_curves $runs --out $W/curves 2>&1 | tail -n 12
+  return 0
 }
 long_wipe_cleanup() {  # the four Wipe/Cleanup x IMP-HRL/MAPLE runs, detached together
   for t in wipe cleanup; do for m in imp-hrl maple; do long_train $t $m & done; done
