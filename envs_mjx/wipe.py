@@ -180,6 +180,7 @@ class WipeEnv(PandaPrimitiveEnv):
       "table_contact": self.tool_contact(state.data) > 0.5,
       "wiped_half": frac >= 0.5,
       "wiped_90pct": frac >= 0.9,
+      "wiped_97pct": frac >= 0.97,  # 4 markers or fewer left: a near miss
     }
 
   def keypoints(self, data, info):

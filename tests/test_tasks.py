@@ -179,7 +179,7 @@ def test_scripted_solution_succeeds(task, threshold):
 # The stages a scripted solution leaves behind where it succeeded (its last calls keep them).
 FINAL_STAGES = {
   "door": ("door_open_10deg",),
-  "wipe": ("wiped_half", "wiped_90pct"),
+  "wipe": ("wiped_half", "wiped_90pct", "wiped_97pct"),
   "cleanup": ("jello_at_target", "can_in_bin"),
 }
 
