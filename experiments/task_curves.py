@@ -29,7 +29,8 @@ def run_curve(run_dir: str, name: str | None = None) -> dict[str, Any]:
     cfg = json.load(f)
   rows = read_metrics(run_dir)
   evals = [r for r in rows if "eval/episode_success" in r]
-  # In the task's own order (`task_stages`); older records have none.
+  # In the order the log first holds them (metrics.jsonl rows keep their keys sorted, so name
+  # order, not `task_stages`'); records from before the stages have none.
   stages = list(
     dict.fromkeys(k[len(STAGE_PREFIX) :] for r in evals for k in r if k.startswith(STAGE_PREFIX))
   )

@@ -33,7 +33,7 @@ def test_curve_and_summary_of_a_run(tmp_path):
   curve = task_curves.run_curve(run)
   assert curve["name"] == "wipe-maple-s3" and curve["env_steps_trained"] == 2560
   assert curve["env_steps"] == [1024, 1536, 2048] and curve["success"] == [0.1, 0.3, 0.2]
-  # Stages in the task's order; an eval that lacks one has None there.
+  # Stages in the order the log first holds them; an eval that lacks one has None there.
   assert curve["stages"] == {"table_contact": [1.0, 1.0, None], "wiped_half": [0.4, None, 0.9]}
   row = task_curves.summarize(curve)
   assert (row["best"], row["best_at"], row["last"]) == (0.3, 1536, 0.2)
