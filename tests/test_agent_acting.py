@@ -97,6 +97,33 @@ def test_evaluator_first_episode():
   assert summary["eval/stage/rewarded_called"] == pytest.approx(called.mean())
 
 
+def test_evaluator_final_fn_reads_the_state_that_ended_each_first_episode():
+  # The toy counts control steps in data["t"] from 0 at reset: at the step that ends the first
+  # episode it equals the episode's length, and later steps (the window runs past the horizon,
+  # which varies with each env's last primitive) must not overwrite it.
+  nets = networks.make_hybrid_sac_networks(3, 3, 2, (8,), (8,))
+  params = nets.policy_network.init(jax.random.PRNGKey(0))
+  evaluate = acting.make_evaluator(
+    ENV,
+    nets,
+    num_envs=5,
+    num_control_steps=12,
+    final_fn=lambda s: {"t": s.data["t"]},
+    trace_fn=lambda s, a, ns: (s.data["t"], ns.data["t"]),
+  )
+  out = jax.device_get(evaluate(params, jax.random.PRNGKey(1)))
+  assert np.all(out["finished"])
+  np.testing.assert_array_equal(out["final"]["t"], out["episode_length"])
+  assert np.all(out["final"]["t"] < 12)
+  # The trace is env-major, one entry per control step, read before and after each step.
+  before, after = out["trace"]
+  assert before.shape == after.shape == (5, 12)
+  steps = np.arange(12)
+  for i, n in enumerate(out["episode_length"]):
+    np.testing.assert_array_equal(before[i, :n], steps[:n])
+    np.testing.assert_array_equal(after[i, :n], steps[:n] + 1)
+
+
 def test_evaluator_stage_is_reached_exactly_where_the_policy_calls_its_primitive():
   # One policy, the toy's stage moved to each primitive in turn: reached iff that primitive
   # is in the episode's sequence, so across the three both outcomes occur.

@@ -134,6 +134,14 @@ class _EvalCarry:
   stiffness_sum: jax.Array  # [N, A] summed over the episode's control steps (zeros if none)
   running: jax.Array  # [N] index of the primitive running (latched at its decision)
   stages: dict[str, jax.Array]  # name -> [N] bool: the task stage was reached in the episode
+  final: Any = None  # `final_fn`'s pytree (leading axis N) at the step the first episode ended
+
+
+def _where_active(active: jax.Array, new: Any, old: Any) -> Any:
+  """``new`` where the env's first episode is still running (``active`` [N]), else ``old``."""
+  return jax.tree.map(
+    lambda a, b: jnp.where(active.reshape(active.shape + (1,) * (a.ndim - 1)), a, b), new, old
+  )
 
 
 def _eval_carry0(
@@ -159,14 +167,10 @@ def _eval_carry0(
   )
 
 
-def _eval_outputs(carry: _EvalCarry, trace: Any) -> dict[str, jax.Array]:
-  """The evaluator's per-env results from its final carry (and per-step ``trace`` if any)."""
-  extra = {}
-  if trace is not None:
-    extra = {
-      "stiffness_trace": jnp.swapaxes(trace[0], 0, 1),
-      "primitive_trace": jnp.swapaxes(trace[1], 0, 1),
-    }
+def _eval_outputs(carry: _EvalCarry, trace: dict[str, Any]) -> dict[str, jax.Array]:
+  """The evaluator's per-env results from its final carry and per-step ``trace`` (time-major
+  from the scan; returned env-major)."""
+  extra = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), trace)
   return {
     **extra,
     "success": carry.success,
@@ -179,6 +183,7 @@ def _eval_outputs(carry: _EvalCarry, trace: Any) -> dict[str, jax.Array]:
     "calls_to_success": carry.calls_to_success,
     "mean_stiffness": carry.stiffness_sum / jnp.maximum(carry.length, 1)[:, None],
     "stages": carry.stages,
+    **({} if carry.final is None else {"final": carry.final}),
   }
 
 
@@ -190,6 +195,8 @@ def make_evaluator(
   num_control_steps: int,
   deterministic: bool = True,
   record_trace: bool = False,
+  final_fn: Callable[[Any], Any] | None = None,
+  trace_fn: Callable[[Any, jax.Array, Any], Any] | None = None,
 ) -> Callable[..., dict[str, jax.Array]]:
   """Jitted `evaluate(policy_params, key, info=None) -> per-env arrays` of each first episode.
 
@@ -203,7 +210,12 @@ def make_evaluator(
   `[N, A]` (the env's `info["stiffness"]` averaged over the episode; zeros if it has none), all
   for the first episode. With `record_trace`, also per control step `stiffness_trace`
   `[N, T, A]` (after the step) and `primitive_trace` `[N, T]` (the running primitive's index
-  into the policy's primitives; -1 once the first episode is over).
+  into the policy's primitives; -1 once the first episode is over). With `final_fn` (batched
+  env state -> pytree with leading axis N), also `final`: its value at the control step that
+  ended each env's first episode (e.g. the stains left on Wipe when the episode ran out).
+  With `trace_fn` (batched state, action, next state -> pytree with leading axis N), also
+  `trace`: its value at every control step, `[N, T, ...]`; the first episode is its first
+  `episode_length` steps.
   """
   policy = networks_lib.make_inference_fn(networks)
   k = env.num_primitives
@@ -218,6 +230,8 @@ def make_evaluator(
     # The stages reached start False; only their names are read here.
     stage_names = tuple(jax.eval_shape(stage_fn, state))
     carry = _eval_carry0(state, num_envs, num_control_steps, stage_names)
+    if final_fn is not None:
+      carry = carry.replace(final=final_fn(state))
 
     def body(c: _EvalCarry, step_key):
       s = c.env_state
@@ -250,18 +264,19 @@ def make_evaluator(
         stages={
           k: c.stages[k] | (c.active & v) for k, v in stage_fn(ns).items()
         },  # the step that ends an episode counts, as for success
+        final=None if final_fn is None else _where_active(c.active, final_fn(ns), c.final),
       )
-      if not record_trace:
-        return new, None
-      k_now = ns.info["stiffness"] if "stiffness" in ns.info else jnp.zeros_like(c.stiffness_sum)
-      trace = (
-        jnp.where(c.active[:, None], k_now, 0.0),
-        jnp.where(c.active, running, -1),
-      )
+      trace = {}
+      if record_trace:
+        k_now = ns.info["stiffness"] if "stiffness" in ns.info else jnp.zeros_like(c.stiffness_sum)
+        trace["stiffness_trace"] = jnp.where(c.active[:, None], k_now, 0.0)
+        trace["primitive_trace"] = jnp.where(c.active, running, -1)
+      if trace_fn is not None:
+        trace["trace"] = trace_fn(s, action, ns)
       return new, trace
 
     carry, trace = jax.lax.scan(body, carry, jax.random.split(key_roll, num_control_steps))
-    return _eval_outputs(carry, trace if record_trace else None)
+    return _eval_outputs(carry, trace)
 
   return jax.jit(evaluate)
 
