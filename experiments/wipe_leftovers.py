@@ -1,0 +1,257 @@
+"""Where are the stains a Wipe policy leaves? The markers alive when its episodes end.
+
+``python -m experiments.wipe_leftovers RUN [--episodes 40] [--kind params|best] [--late 10]
+[--json OUT]``
+
+A Wipe policy that wipes 90 % of the stain in nearly every episode but all of it in few stalls
+on the last markers. This evaluates the run's policy on fresh episodes (as ``impjax eval``) and
+reads each failed episode's markers at its last control step: how many are left, in how many
+groups (single linkage at the pad's footprint radius: markers closer than that are one target),
+and how far the centroid of the markers left, which is all the policy observes of them (SPEC:
+fraction wiped, centroid, radius) and where its reach/push keypoints sit, lies from the nearest
+one. A centroid farther than the footprint radius from every marker left is "off the stain":
+pushing at it wipes nothing, and the observation does not say where the markers are.
+
+It also splits every episode's primitive calls into an early phase and a late one (the calls
+that start with ``--late`` markers or fewer left) and reports per primitive how many calls
+touched the table, where their start point was aimed (height above the table, from the call's
+parameters) and how many markers each wiped: a policy that presses early and hovers late aims
+its late strokes above the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+
+def leftover_groups(points: np.ndarray, link: float) -> np.ndarray:
+  """Group labels (0..G-1) of ``points`` [n, 2] under single linkage at distance ``link``."""
+  n = len(points)
+  labels = np.full(n, -1)
+  d = np.linalg.norm(points[:, None] - points[None], axis=-1)
+  g = 0
+  for i in range(n):
+    if labels[i] >= 0:
+      continue
+    labels[i], todo = g, [i]
+    while todo:
+      j = todo.pop()
+      for k in np.flatnonzero((d[j] < link) & (labels < 0)):
+        labels[k] = g
+        todo.append(k)
+    g += 1
+  return labels
+
+
+def episode_leftovers(alive: np.ndarray, markers: np.ndarray, tool: np.ndarray, radius: float):
+  """One episode's markers left (``alive`` [M] in path order, ``markers`` [M, 3], the pad's
+  last position ``tool`` [3]): ``{left, groups, centroid_gap, tool_gap, at_path_ends}`` with the
+  gaps in m (nearest marker left to the centroid of those left, to the pad) and the fraction of
+  them in the first or last tenth of the path; None when none is left."""
+  idx = np.flatnonzero(alive > 0.5)
+  if idx.size == 0:
+    return None
+  xy = markers[idx, :2]
+  centroid = xy.mean(0)
+  m = len(alive)
+  return {
+    "left": int(idx.size),
+    "groups": int(leftover_groups(xy, radius).max() + 1),
+    "centroid_gap": float(np.min(np.linalg.norm(xy - centroid, axis=-1))),
+    "tool_gap": float(np.min(np.linalg.norm(xy - tool[:2], axis=-1))),
+    "at_path_ends": float(np.mean((idx < m / 10) | (idx >= m - m / 10))),
+  }
+
+
+def summarize(rows: list[dict[str, Any]], radius: float) -> dict[str, Any]:
+  """Medians over the failed episodes and the fraction whose centroid is off the stain."""
+  if not rows:
+    return {"failed": 0}
+  col = {k: np.array([r[k] for r in rows], float) for k in rows[0]}
+  return {
+    "failed": len(rows),
+    **{f"median_{k}": float(np.median(v)) for k, v in col.items()},
+    "multi_group": float(np.mean(col["groups"] > 1)),
+    "centroid_off_stain": float(np.mean(col["centroid_gap"] > radius)),
+  }
+
+
+def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) -> list[dict]:
+  """One row per primitive call of each env's first episode (``trace``: `make_evaluator`'s
+  per-step arrays [N, T] from `_call_trace`, cut at ``lengths``): primitive, phase ('late' when
+  the call started with ``late`` markers or fewer left), touched, aim height (m above the table),
+  lowest pad height and markers wiped. Calls that start with none left are skipped."""
+  rows = []
+  for i, n in enumerate(lengths):
+    starts = [int(t) for t in np.flatnonzero(trace["needs"][i, :n])] + [int(n)]
+    for a, b in itertools.pairwise(starts):
+      left = trace["left_before"][i, a]
+      if left == 0:
+        continue
+      rows.append(
+        {
+          "primitive": int(trace["primitive"][i, a]),
+          "phase": "late" if left <= late else "early",
+          "touched": bool(trace["contact"][i, a:b].max() > 0.5),
+          "aim_height": float(trace["aim_height"][i, a]),
+          "lowest_pad": float(trace["pad_height"][i, a:b].min()),
+          "wiped": float(left - trace["left_after"][i, b - 1]),
+        }
+      )
+  return rows
+
+
+def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]]:
+  """Per (phase, primitive): calls, touched fraction, median aim and lowest pad heights (m),
+  markers wiped per call."""
+  out = []
+  for phase in ("early", "late"):
+    for k, name in enumerate(names):
+      sel = [r for r in rows if r["phase"] == phase and r["primitive"] == k]
+      if not sel:
+        continue
+      out.append(
+        {
+          "phase": phase,
+          "primitive": name,
+          "calls": len(sel),
+          "touched": float(np.mean([r["touched"] for r in sel])),
+          "median_aim_height": float(np.median([r["aim_height"] for r in sel])),
+          "median_lowest_pad": float(np.median([r["lowest_pad"] for r in sel])),
+          "wiped_per_call": float(np.mean([r["wiped"] for r in sel])),
+        }
+      )
+  return out
+
+
+def _call_trace(env) -> Any:
+  """`make_evaluator` trace_fn: per control step, what `call_phases` reads."""
+  import jax
+  import jax.numpy as jnp
+
+  from impjax.primitives.library import reach_point
+
+  cfg = env.config.primitives
+
+  def trace_fn(s, action, ns):
+    prim = ns.info["prim"]  # latched this step where s needed an action
+    aim = jax.vmap(lambda k, p: reach_point(k, p, cfg))(prim.prim_id, prim.params)
+    aim = aim + jax.vmap(env.primitive_origin)(ns.info)
+    return {
+      "needs": s.info["needs_action"],
+      "primitive": jnp.argmax(action[:, : env.num_primitives], axis=-1),
+      "left_before": jnp.sum(s.info["alive"], -1),
+      "left_after": jnp.sum(ns.info["alive"], -1),
+      "contact": ns.info["contact_prev"],
+      "aim_height": aim[:, 2] - ns.info["table_z"],
+      "pad_height": ns.info["tool_prev"][:, 2] - ns.info["table_z"],
+    }
+
+  return trace_fn
+
+
+def evaluate_leftovers(
+  run_dir: str, episodes: int, kind: str, seed: int, late: int = 10
+) -> dict[str, Any]:
+  import jax
+
+  from impjax import checkpoint
+  from impjax.agents import acting
+
+  run = checkpoint.load_params(run_dir, kind)
+  if run.config["task"] != "wipe":
+    raise ValueError(f"{run_dir} is a {run.config['task']} run; this reads Wipe's markers")
+  env = run.env
+  evaluator = acting.make_evaluator(
+    env,
+    run.networks,
+    num_envs=episodes,
+    num_control_steps=env.episode_control_steps,
+    final_fn=lambda s: {k: s.info[k] for k in ("alive", "markers", "tool_prev")},
+    trace_fn=_call_trace(env),
+  )
+  out = jax.device_get(evaluator(run.params.policy, jax.random.PRNGKey(seed)))
+  final = {k: np.asarray(v) for k, v in out["final"].items()}
+  success = np.asarray(out["success"]) > 0.5
+  rows = []
+  for i in np.flatnonzero(~success):
+    row = episode_leftovers(
+      final["alive"][i], final["markers"][i], final["tool_prev"][i], env.tool_radius
+    )
+    if row is not None:  # wiped clean after the success flag's last step: none here
+      rows.append(row)
+  trace = {k: np.asarray(v) for k, v in out["trace"].items()}
+  calls = call_phases(trace, np.asarray(out["episode_length"]), late)
+  return {
+    "run_dir": run_dir,
+    "params_epoch": run.step,
+    "episodes": episodes,
+    "success_rate": float(success.mean()),
+    "footprint_radius_m": env.tool_radius,
+    "late_markers": late,
+    "summary": summarize(rows, env.tool_radius),
+    "calls_by_phase": phase_table(calls, env.primitive_names),
+    "failed_episodes": rows,
+  }
+
+
+def format_table(r: dict[str, Any]) -> str:
+  s = r["summary"]
+  lines = [
+    f"{r['run_dir']} (params of epoch {r['params_epoch']}): {r['episodes']} episodes, "
+    f"success {100 * r['success_rate']:.0f} %, {s['failed']} failed",
+  ]
+  if s["failed"]:
+    lines += [
+      f"  markers left (median)           {s['median_left']:.0f}",
+      f"  groups of them (median)         {s['median_groups']:.0f}; more than one in "
+      f"{100 * s['multi_group']:.0f} % of the failures",
+      f"  centroid to nearest left        {100 * s['median_centroid_gap']:.1f} cm (median); off "
+      f"the stain (> {100 * r['footprint_radius_m']:.0f} cm) in "
+      f"{100 * s['centroid_off_stain']:.0f} %",
+      f"  pad at the end to nearest left  {100 * s['median_tool_gap']:.1f} cm (median)",
+      f"  in the path's first/last tenth  {100 * s['median_at_path_ends']:.0f} % (median)",
+    ]
+  lines += [
+    f"calls of every episode; late: starting with {r['late_markers']} markers or fewer left",
+    f"  {'phase':<6} {'primitive':<9} {'calls':>5} {'touched':>8} {'aim (cm)':>9} "
+    f"{'lowest (cm)':>11} {'wiped/call':>10}",
+  ]
+  for c in r["calls_by_phase"]:
+    lines.append(
+      f"  {c['phase']:<6} {c['primitive']:<9} {c['calls']:>5} {100 * c['touched']:>7.0f}% "
+      f"{100 * c['median_aim_height']:>9.1f} {100 * c['median_lowest_pad']:>11.1f} "
+      f"{c['wiped_per_call']:>10.2f}"
+    )
+  return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("run_dir")
+  p.add_argument("--episodes", type=int, default=40)
+  p.add_argument("--kind", default="params", choices=("params", "best"))
+  p.add_argument("--seed", type=int, default=12345)
+  p.add_argument("--late", type=int, default=10, help="markers left that start the late phase")
+  p.add_argument("--json", default=None)
+  args = p.parse_args(argv)
+  try:
+    r = evaluate_leftovers(args.run_dir, args.episodes, args.kind, args.seed, args.late)
+  except (FileNotFoundError, ValueError) as e:
+    print(f"wipe_leftovers: error: {e}", file=sys.stderr)
+    return 2
+  print(format_table(r))
+  if args.json:
+    with open(args.json, "w") as f:
+      json.dump(r, f, indent=1)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
