@@ -17,6 +17,8 @@ import matplotlib.ticker
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from impjax.run_logging import read_metrics  # noqa: E402
+
 DATA = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "data")
 BASELINES = {  # seed -> the run of today's preset (same seed, no stop rule past its first 90 %)
   1: os.path.join(DATA, "cpu-2026-12-18", "keep", "lift-imp-hrl-s1"),
@@ -27,19 +29,17 @@ BASELINES = {  # seed -> the run of today's preset (same seed, no stop rule past
 def curve(run_dir: str) -> list[dict]:
   """The curve-eval rows (32 episodes each) with the training figures logged last before them."""
   out, last = [], {}
-  with open(os.path.join(run_dir, "metrics.jsonl")) as f:
-    for line in f:
-      row = json.loads(line)
-      last.update({k: v for k, v in row.items() if k.startswith("training/")})
-      if "eval/episode_success" in row:
-        out.append(
-          dict(
-            env_steps=row["env_steps"],
-            success=row["eval/episode_success"],
-            critic_loss=last.get("training/critic_loss"),
-            alpha_s=last.get("training/alpha_s"),
-          )
+  for row in read_metrics(run_dir):  # a last line cut short by a kill is dropped there
+    last.update({k: v for k, v in row.items() if k.startswith("training/")})
+    if "eval/episode_success" in row:
+      out.append(
+        dict(
+          env_steps=row["env_steps"],
+          success=row["eval/episode_success"],
+          critic_loss=last.get("training/critic_loss"),
+          alpha_s=last.get("training/alpha_s"),
         )
+      )
   return out
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from impjax import plots
 from impjax.reproduce import PAPER_SIM_SUCCESS
-from impjax.run_logging import read_metrics
+from impjax.run_logging import curve_evals, read_metrics
 
 STAGE_PREFIX = "eval/stage/"
 
@@ -28,7 +28,7 @@ def run_curve(run_dir: str, name: str | None = None) -> dict[str, Any]:
   with open(os.path.join(run_dir, "config.json")) as f:
     cfg = json.load(f)
   rows = read_metrics(run_dir)
-  evals = [r for r in rows if "eval/episode_success" in r]
+  evals = curve_evals(rows)
   # In the order the log first holds them (metrics.jsonl rows keep their keys sorted, so name
   # order, not `task_stages`'); records from before the stages have none.
   stages = list(

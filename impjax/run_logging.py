@@ -117,9 +117,14 @@ def supersede_rows(out: str, epoch: int) -> list[dict]:
   return kept
 
 
+def curve_evals(rows: list[dict]) -> list[dict]:
+  """The records of ``rows`` (``read_metrics``) that hold a curve eval."""
+  return [r for r in rows if "eval/episode_success" in r]
+
+
 def best_success(rows: list[dict]) -> float:
   """The best eval success among logged records (-inf if none)."""
-  values = [r["eval/episode_success"] for r in rows if "eval/episode_success" in r]
+  values = [r["eval/episode_success"] for r in curve_evals(rows)]
   finite = [v for v in values if math.isfinite(v)]
   return max(finite) if finite else -math.inf
 

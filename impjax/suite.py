@@ -107,8 +107,9 @@ def run_config(run: SuiteRun) -> dict[str, Any]:
 def time_to_target(rows: list[dict], target: float = TARGET) -> tuple[float | None, float | None]:
   """(env steps, wall-clock s) at the first curve eval with success >= target."""
   from impjax.metrics import first_reaching
+  from impjax.run_logging import curve_evals
 
-  evals = [r for r in rows if "eval/episode_success" in r]
+  evals = curve_evals(rows)
   return first_reaching(
     [r["training/env_steps"] for r in evals],
     [r.get("training/walltime_total", r.get("training/walltime", 0.0)) for r in evals],
@@ -546,14 +547,14 @@ def write_curves(name: str, export: str) -> str | None:
   """`export/curves.png`: every exported run's eval success against env steps, one panel per
   task, one line per run, the suite's 90 % as a dotted line (None if no run has an eval)."""
   from impjax import plots
-  from impjax.run_logging import read_metrics
+  from impjax.run_logging import curve_evals, read_metrics
 
   panels: dict[str, dict[str, dict[str, Any]]] = {}
   for run in SUITES[name]:
     run_dir = os.path.join(export, run.name)
     if not os.path.exists(os.path.join(run_dir, "metrics.jsonl")):
       continue
-    evals = [r for r in read_metrics(run_dir) if "eval/episode_success" in r]
+    evals = curve_evals(read_metrics(run_dir))
     if not evals:
       continue
     x = [r["training/env_steps"] for r in evals]
