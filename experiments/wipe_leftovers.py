@@ -86,7 +86,7 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
   """One row per primitive call of each env's first episode (``trace``: `make_evaluator`'s
   per-step arrays [N, T] from `_call_trace`, cut at ``lengths``): primitive, phase ('late' when
   the call started with ``late`` markers or fewer left), touched, aim height (m above the table),
-  lowest pad height and markers wiped. Calls that start with none left are skipped."""
+  lowest pad height, markers wiped and initial Kz. Calls that start with none left are skipped."""
   rows = []
   for i, n in enumerate(lengths):
     starts = [int(t) for t in np.flatnonzero(trace["needs"][i, :n])] + [int(n)]
@@ -102,6 +102,7 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
           "aim_height": float(trace["aim_height"][i, a]),
           "lowest_pad": float(trace["pad_height"][i, a:b].min()),
           "wiped": float(left - trace["left_after"][i, b - 1]),
+          "stiffness_z": float(trace["stiffness_z"][i, a]),
         }
       )
   return rows
@@ -109,7 +110,7 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
 
 def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]]:
   """Per (phase, primitive): calls, touched fraction, median aim and lowest pad heights (m),
-  markers wiped per call."""
+  markers wiped per call, median initial Kz."""
   out = []
   for phase in ("early", "late"):
     for k, name in enumerate(names):
@@ -125,6 +126,7 @@ def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]
           "median_aim_height": float(np.median([r["aim_height"] for r in sel])),
           "median_lowest_pad": float(np.median([r["lowest_pad"] for r in sel])),
           "wiped_per_call": float(np.mean([r["wiped"] for r in sel])),
+          "median_stiffness_z": float(np.median([r["stiffness_z"] for r in sel])),
         }
       )
   return out
@@ -151,6 +153,7 @@ def _call_trace(env) -> Any:
       "contact": ns.info["contact_prev"],
       "aim_height": aim[:, 2] - ns.info["table_z"],
       "pad_height": ns.info["tool_prev"][:, 2] - ns.info["table_z"],
+      "stiffness_z": ns.info["stiffness"][:, 2],  # the call's initial Kz on its latch step
     }
 
   return trace_fn
@@ -221,13 +224,13 @@ def format_table(r: dict[str, Any]) -> str:
   lines += [
     f"calls of every episode; late: starting with {r['late_markers']} markers or fewer left",
     f"  {'phase':<6} {'primitive':<9} {'calls':>5} {'touched':>8} {'aim (cm)':>9} "
-    f"{'lowest (cm)':>11} {'wiped/call':>10}",
+    f"{'lowest (cm)':>11} {'wiped/call':>10} {'Kz':>6}",
   ]
   for c in r["calls_by_phase"]:
     lines.append(
       f"  {c['phase']:<6} {c['primitive']:<9} {c['calls']:>5} {100 * c['touched']:>7.0f}% "
       f"{100 * c['median_aim_height']:>9.1f} {100 * c['median_lowest_pad']:>11.1f} "
-      f"{c['wiped_per_call']:>10.2f}"
+      f"{c['wiped_per_call']:>10.2f} {c['median_stiffness_z']:>6.0f}"
     )
   return "\n".join(lines)
 
