@@ -86,7 +86,8 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
   """One row per primitive call of each env's first episode (``trace``: `make_evaluator`'s
   per-step arrays [N, T] from `_call_trace`, cut at ``lengths``): primitive, phase ('late' when
   the call started with ``late`` markers or fewer left), touched, aim height (m above the table),
-  lowest pad height, markers wiped and initial Kz. Calls that start with none left are skipped."""
+  lowest pad height, markers wiped, initial Kz and transition reward. Calls that start with
+  none left are skipped."""
   rows = []
   for i, n in enumerate(lengths):
     starts = [int(t) for t in np.flatnonzero(trace["needs"][i, :n])] + [int(n)]
@@ -103,14 +104,20 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
           "lowest_pad": float(trace["pad_height"][i, a:b].min()),
           "wiped": float(left - trace["left_after"][i, b - 1]),
           "stiffness_z": float(trace["stiffness_z"][i, a]),
+          "reward": float(trace["reward"][i, b - 1]),
         }
       )
   return rows
 
 
+def _mean_or_nan(values: list[float]) -> float:
+  return float(np.mean(values)) if values else float("nan")
+
+
 def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]]:
   """Per (phase, primitive): calls, touched fraction, median aim and lowest pad heights (m),
-  markers wiped per call, median initial Kz."""
+  markers wiped per call, median initial Kz, mean transition reward of the calls that touched
+  the table and of those that did not (nan where there are none)."""
   out = []
   for phase in ("early", "late"):
     for k, name in enumerate(names):
@@ -127,6 +134,8 @@ def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]
           "median_lowest_pad": float(np.median([r["lowest_pad"] for r in sel])),
           "wiped_per_call": float(np.mean([r["wiped"] for r in sel])),
           "median_stiffness_z": float(np.median([r["stiffness_z"] for r in sel])),
+          "reward_touched": _mean_or_nan([r["reward"] for r in sel if r["touched"]]),
+          "reward_untouched": _mean_or_nan([r["reward"] for r in sel if not r["touched"]]),
         }
       )
   return out
@@ -154,6 +163,7 @@ def _call_trace(env) -> Any:
       "aim_height": aim[:, 2] - ns.info["table_z"],
       "pad_height": ns.info["tool_prev"][:, 2] - ns.info["table_z"],
       "stiffness_z": ns.info["stiffness"][:, 2],  # the call's initial Kz on its latch step
+      "reward": ns.reward,  # the call's transition reward on its last step, 0 before
     }
 
   return trace_fn
@@ -224,13 +234,14 @@ def format_table(r: dict[str, Any]) -> str:
   lines += [
     f"calls of every episode; late: starting with {r['late_markers']} markers or fewer left",
     f"  {'phase':<6} {'primitive':<9} {'calls':>5} {'touched':>8} {'aim (cm)':>9} "
-    f"{'lowest (cm)':>11} {'wiped/call':>10} {'Kz':>6}",
+    f"{'lowest (cm)':>11} {'wiped/call':>10} {'Kz':>6} {'reward: touched':>15} {'untouched':>9}",
   ]
   for c in r["calls_by_phase"]:
     lines.append(
       f"  {c['phase']:<6} {c['primitive']:<9} {c['calls']:>5} {100 * c['touched']:>7.0f}% "
       f"{100 * c['median_aim_height']:>9.1f} {100 * c['median_lowest_pad']:>11.1f} "
-      f"{c['wiped_per_call']:>10.2f} {c['median_stiffness_z']:>6.0f}"
+      f"{c['wiped_per_call']:>10.2f} {c['median_stiffness_z']:>6.0f} "
+      f"{c['reward_touched']:>15.2f} {c['reward_untouched']:>9.2f}"
     )
   return "\n".join(lines)
 

@@ -90,13 +90,14 @@ def test_calls_split_into_phases_at_the_markers_left_when_they_start():
     "aim_height": np.array([[0.002, 0, 0, 0.03, 0, 0]]),
     "pad_height": np.array([[0.05, 0.0, 0.01, 0.04, 0.03, 0.0]]),
     "stiffness_z": np.array([[300.0, 300, 300, 900, 900, 50]]),
+    "reward": np.array([[0, 0, 2.5, 0, -1.0, 0]]),
   }
   rows = wipe_leftovers.call_phases(trace, np.array([5]), late=10)
   assert rows == [
     {"primitive": 2, "phase": "early", "touched": True, "aim_height": 0.002, "lowest_pad": 0.0,
-     "wiped": 4.0, "stiffness_z": 300.0},
+     "wiped": 4.0, "stiffness_z": 300.0, "reward": 2.5},
     {"primitive": 1, "phase": "late", "touched": False, "aim_height": 0.03, "lowest_pad": 0.03,
-     "wiped": 0.0, "stiffness_z": 900.0},
+     "wiped": 0.0, "stiffness_z": 900.0, "reward": -1.0},
   ]  # fmt: skip
   table = wipe_leftovers.phase_table(rows, ("atomic", "reach", "push"))
   assert [(r["phase"], r["primitive"], r["calls"]) for r in table] == [
@@ -104,3 +105,5 @@ def test_calls_split_into_phases_at_the_markers_left_when_they_start():
     ("late", "reach", 1),
   ]
   assert table[0]["touched"] == 1.0 and table[0]["wiped_per_call"] == 4.0
+  assert table[0]["reward_touched"] == 2.5 and np.isnan(table[0]["reward_untouched"])
+  assert table[1]["reward_untouched"] == -1.0
