@@ -114,6 +114,11 @@ long_train() {  # task method: one long Wipe/Cleanup run, then its 100-episode e
     >$d.log 2>&1
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 400 python3 -m impjax.cli eval $d --episodes 100 \
     >>$d.log 2>&1
+  # Wipe: the markers its failures leave and where its late strokes aim (the CPU run's finding:
+  # docs/results.md, session 21).
+  [ $t = wipe ] && XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 300 python3 -m \
+    experiments.wipe_leftovers $d --episodes 40 --json $d/leftovers.json >>$d.log 2>&1
+  return 0
 }
 long_status() {
   for f in $W/*.log; do echo "== $f"; tail -2 "$f" | cut -c1-220; done
