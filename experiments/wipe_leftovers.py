@@ -85,7 +85,8 @@ def summarize(rows: list[dict[str, Any]], radius: float) -> dict[str, Any]:
 def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) -> list[dict]:
   """One row per primitive call of each env's first episode (``trace``: `make_evaluator`'s
   per-step arrays [N, T] from `_call_trace`, cut at ``lengths``): primitive, phase ('late' when
-  the call started with ``late`` markers or fewer left), touched, aim height (m above the table),
+  the call started with ``late`` markers or fewer left), touched, aim height (m above the table)
+  and xy distance from the aim to the nearest marker left (m),
   lowest pad height, markers wiped, initial Kz and transition reward. Calls that start with
   none left are skipped."""
   rows = []
@@ -101,6 +102,7 @@ def call_phases(trace: dict[str, np.ndarray], lengths: np.ndarray, late: int) ->
           "phase": "late" if left <= late else "early",
           "touched": bool(trace["contact"][i, a:b].max() > 0.5),
           "aim_height": float(trace["aim_height"][i, a]),
+          "aim_gap": float(trace["aim_gap"][i, a]),
           "lowest_pad": float(trace["pad_height"][i, a:b].min()),
           "wiped": float(left - trace["left_after"][i, b - 1]),
           "stiffness_z": float(trace["stiffness_z"][i, a]),
@@ -115,7 +117,8 @@ def _mean_or_nan(values: list[float]) -> float:
 
 
 def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]]:
-  """Per (phase, primitive): calls, touched fraction, median aim and lowest pad heights (m),
+  """Per (phase, primitive): calls, touched fraction, median aim height, aim-to-marker distance
+  and lowest pad height (m),
   markers wiped per call, median initial Kz, mean transition reward of the calls that touched
   the table and of those that did not (nan where there are none)."""
   out = []
@@ -131,6 +134,7 @@ def phase_table(rows: list[dict], names: tuple[str, ...]) -> list[dict[str, Any]
           "calls": len(sel),
           "touched": float(np.mean([r["touched"] for r in sel])),
           "median_aim_height": float(np.median([r["aim_height"] for r in sel])),
+          "median_aim_gap": float(np.median([r["aim_gap"] for r in sel])),
           "median_lowest_pad": float(np.median([r["lowest_pad"] for r in sel])),
           "wiped_per_call": float(np.mean([r["wiped"] for r in sel])),
           "median_stiffness_z": float(np.median([r["stiffness_z"] for r in sel])),
@@ -154,6 +158,9 @@ def _call_trace(env) -> Any:
     prim = ns.info["prim"]  # latched this step where s needed an action
     aim = jax.vmap(lambda k, p: reach_point(k, p, cfg))(prim.prim_id, prim.params)
     aim = aim + jax.vmap(env.primitive_origin)(ns.info)
+    # xy distance from the aim to the nearest marker left when the call starts (inf: none).
+    to_markers = jnp.linalg.norm(s.info["markers"][..., :2] - aim[:, None, :2], axis=-1)
+    aim_gap = jnp.min(jnp.where(s.info["alive"] > 0.5, to_markers, jnp.inf), axis=-1)
     return {
       "needs": s.info["needs_action"],
       "primitive": jnp.argmax(action[:, : env.num_primitives], axis=-1),
@@ -161,6 +168,7 @@ def _call_trace(env) -> Any:
       "left_after": jnp.sum(ns.info["alive"], -1),
       "contact": ns.info["contact_prev"],
       "aim_height": aim[:, 2] - ns.info["table_z"],
+      "aim_gap": aim_gap,
       "pad_height": ns.info["tool_prev"][:, 2] - ns.info["table_z"],
       "stiffness_z": ns.info["stiffness"][:, 2],  # the call's initial Kz on its latch step
       "reward": ns.reward,  # the call's transition reward on its last step, 0 before
@@ -169,8 +177,60 @@ def _call_trace(env) -> Any:
   return trace_fn
 
 
+def lowered_late_push(
+  env, info: dict, action: Any, late: int, aim: float, depth: float, at_centroid: bool = False
+) -> Any:
+  """One env's ``action`` as `pressing_late` changes it: where the call it starts is a push with
+  ``late`` markers or fewer left, its start no higher than ``aim`` m above the table (and with
+  ``at_centroid`` over the centroid of the markers left) and its end no shallower than
+  ``depth`` m below the start; every other action as it was."""
+  import jax.numpy as jnp
+
+  k = env.num_primitives
+  push = list(env.primitive_names).index("push")
+  lo, hi = (jnp.asarray(b) for b in env.config.primitives.grasp_push_xyz_bounds)
+  _, centroid, _ = env.stain_stats(info)
+  start = centroid.at[2].set(info["table_z"] + aim) - env.primitive_origin(info)
+  theta = 2.0 * (start - lo) / (hi - lo) - 1.0  # the push start's normalised parameters
+  dz_scale = env.config.primitives.push_delta_scale[2]
+  lowered = action.at[k + 2].min(theta[2]).at[k + 5].min(depth / dz_scale)
+  if at_centroid:
+    lowered = lowered.at[k : k + 2].set(theta[:2])
+  is_late_push = (
+    info["needs_action"] & (jnp.sum(info["alive"]) <= late) & (jnp.argmax(action[:k]) == push)
+  )
+  return jnp.where(is_late_push, lowered, action)
+
+
+def pressing_late(env, late: int, aim: float, depth: float, at_centroid: bool = False) -> Any:
+  """An intervention, for a causal check: a copy of Wipe ``env`` whose late push calls are
+  lowered (and aimed) by `lowered_late_push`; the policy's other parameters and calls are its
+  own. If a policy that stalls on the last markers succeeds once its late pushes are lowered
+  (and aimed), that is what stops it."""
+  import copy
+
+  step = type(env).control_step
+
+  def control_step(self, state, action):
+    action = lowered_late_push(self, state.info, action, late, aim, depth, at_centroid)
+    return step(self, state, action)
+
+  out = copy.copy(env)
+  out.__dict__.pop("_impjax_batched", None)  # its own jitted batched methods
+  out.__class__ = type(
+    f"PressingLate{type(env).__name__}", (type(env),), {"control_step": control_step}
+  )
+  return out
+
+
 def evaluate_leftovers(
-  run_dir: str, episodes: int, kind: str, seed: int, late: int = 10
+  run_dir: str,
+  episodes: int,
+  kind: str,
+  seed: int,
+  late: int = 10,
+  press_late: tuple[float, float] | None = None,
+  at_centroid: bool = False,
 ) -> dict[str, Any]:
   import jax
 
@@ -180,7 +240,9 @@ def evaluate_leftovers(
   run = checkpoint.load_params(run_dir, kind)
   if run.config["task"] != "wipe":
     raise ValueError(f"{run_dir} is a {run.config['task']} run; this reads Wipe's markers")
-  env = run.env
+  if at_centroid and press_late is None:
+    raise ValueError("--at-centroid changes the late pushes of --press-late: give both")
+  env = run.env if press_late is None else pressing_late(run.env, late, *press_late, at_centroid)
   evaluator = acting.make_evaluator(
     env,
     run.networks,
@@ -208,6 +270,8 @@ def evaluate_leftovers(
     "success_rate": float(success.mean()),
     "footprint_radius_m": env.tool_radius,
     "late_markers": late,
+    "press_late": press_late,
+    "at_centroid": at_centroid,
     "summary": summarize(rows, env.tool_radius),
     "calls_by_phase": phase_table(calls, env.primitive_names),
     "failed_episodes": rows,
@@ -220,6 +284,13 @@ def format_table(r: dict[str, Any]) -> str:
     f"{r['run_dir']} (params of epoch {r['params_epoch']}): {r['episodes']} episodes, "
     f"success {100 * r['success_rate']:.0f} %, {s['failed']} failed",
   ]
+  if r.get("press_late"):
+    aim, depth = r["press_late"]
+    lines.append(
+      f"  intervention: pushes from {r['late_markers']} markers left aimed at most "
+      f"{100 * aim:.1f} cm above the table, pressing {100 * -depth:.1f} cm"
+      + (", started over the centroid of the markers left" if r.get("at_centroid") else "")
+    )
   if s["failed"]:
     lines += [
       f"  markers left (median)           {s['median_left']:.0f}",
@@ -233,13 +304,14 @@ def format_table(r: dict[str, Any]) -> str:
     ]
   lines += [
     f"calls of every episode; late: starting with {r['late_markers']} markers or fewer left",
-    f"  {'phase':<6} {'primitive':<9} {'calls':>5} {'touched':>8} {'aim (cm)':>9} "
+    f"  {'phase':<6} {'primitive':<9} {'calls':>5} {'touched':>8} {'aim (cm)':>9} {'off (cm)':>8} "
     f"{'lowest (cm)':>11} {'wiped/call':>10} {'Kz':>6} {'reward: touched':>15} {'untouched':>9}",
   ]
   for c in r["calls_by_phase"]:
     lines.append(
       f"  {c['phase']:<6} {c['primitive']:<9} {c['calls']:>5} {100 * c['touched']:>7.0f}% "
-      f"{100 * c['median_aim_height']:>9.1f} {100 * c['median_lowest_pad']:>11.1f} "
+      f"{100 * c['median_aim_height']:>9.1f} {100 * c['median_aim_gap']:>8.1f} "
+      f"{100 * c['median_lowest_pad']:>11.1f} "
       f"{c['wiped_per_call']:>10.2f} {c['median_stiffness_z']:>6.0f} "
       f"{c['reward_touched']:>15.2f} {c['reward_untouched']:>9.2f}"
     )
@@ -253,10 +325,26 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--kind", default="params", choices=("params", "best"))
   p.add_argument("--seed", type=int, default=12345)
   p.add_argument("--late", type=int, default=10, help="markers left that start the late phase")
+  p.add_argument(
+    "--press-late",
+    type=float,
+    nargs=2,
+    metavar=("AIM_M", "DEPTH_M"),
+    default=None,
+    help="intervene: late pushes aimed at most AIM_M above the table, pressing DEPTH_M (< 0)",
+  )
+  p.add_argument(
+    "--at-centroid",
+    action="store_true",
+    help="with --press-late: those pushes also start over the centroid of the markers left",
+  )
   p.add_argument("--json", default=None)
   args = p.parse_args(argv)
   try:
-    r = evaluate_leftovers(args.run_dir, args.episodes, args.kind, args.seed, args.late)
+    press = None if args.press_late is None else tuple(args.press_late)
+    r = evaluate_leftovers(
+      args.run_dir, args.episodes, args.kind, args.seed, args.late, press, args.at_centroid
+    )
   except (FileNotFoundError, ValueError) as e:
     print(f"wipe_leftovers: error: {e}", file=sys.stderr)
     return 2

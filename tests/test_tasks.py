@@ -436,3 +436,41 @@ def test_cleanup_reward_is_maples():
     ee=can, can=can, grasped=0.0, d_bin=0.0, table_z=tz, in_bin=1.0, d_push=0.0
   )
   np.testing.assert_allclose(r, 2.0, rtol=1e-6)
+
+
+def test_wipe_leftovers_intervention_lowers_only_late_pushes_onto_the_table_and_centroid():
+  # experiments.wipe_leftovers' causal check: a push started with the markers left at most
+  # `late` is moved to start 3 mm above the table over their centroid (read back through the
+  # primitive library's own parameter map) and to press 3 cm; its lower aims are kept; other
+  # primitives, and calls not started this step, keep their action.
+  from experiments import wipe_leftovers
+  from impjax.primitives.library import PUSH, reach_point
+
+  h = harness("wipe")
+  env, cfg = h.env, h.env.config.primitives
+  info = jax.tree.map(lambda x: x[:4], h.initial.info)
+  info["needs_action"] = info["needs_action"].at[2].set(False)  # env 2: mid-call
+  k, push = env.num_primitives, env.primitive_names.index("push")
+  a = np.zeros((4, env.action_size), np.float32)
+  a[:, push] = 1.0
+  a[:, k : k + 6] = 0.9  # high, off to a corner, stroking upwards
+  a[1, push], a[1, 0] = 0.0, 1.0  # env 1: an atomic call
+  a[3, k + 2] = -1.0  # env 3: already aimed at the lowest push start
+  lower = jax.jit(
+    jax.vmap(lambda i, x: wipe_leftovers.lowered_late_push(env, i, x, 150, 0.003, -0.03, True))
+  )
+  out = np.asarray(lower(info, a))
+  np.testing.assert_array_equal(out[[1, 2]], a[[1, 2]])
+  for i in (0, 3):
+    one = jax.tree.map(lambda x: x[i], info)
+    start = np.asarray(reach_point(PUSH, out[i, k:], cfg) + env.primitive_origin(one))
+    _, centroid, _ = env.stain_stats(one)
+    np.testing.assert_allclose(start[:2], np.asarray(centroid)[:2], atol=1e-6)
+    assert out[i, k + 5] == pytest.approx(-0.03 / cfg.push_delta_scale[2])
+    np.testing.assert_array_equal(out[i, k + 3 : k + 5], a[i, k + 3 : k + 5])
+  table_z = np.asarray(info["table_z"])
+  start0 = reach_point(PUSH, out[0, k:], cfg) + env.primitive_origin(
+    jax.tree.map(lambda x: x[0], info)
+  )
+  assert float(start0[2]) == pytest.approx(table_z[0] + 0.003, abs=1e-6)
+  assert out[3, k + 2] == -1.0

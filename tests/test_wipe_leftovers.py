@@ -88,16 +88,17 @@ def test_calls_split_into_phases_at_the_markers_left_when_they_start():
     "left_after": np.array([[12, 10, 8, 8, 8, 8]]),
     "contact": np.array([[0, 1, 0, 0, 0, 1]]),
     "aim_height": np.array([[0.002, 0, 0, 0.03, 0, 0]]),
+    "aim_gap": np.array([[0.01, 0, 0, 0.2, 0, 0]]),
     "pad_height": np.array([[0.05, 0.0, 0.01, 0.04, 0.03, 0.0]]),
     "stiffness_z": np.array([[300.0, 300, 300, 900, 900, 50]]),
     "reward": np.array([[0, 0, 2.5, 0, -1.0, 0]]),
   }
   rows = wipe_leftovers.call_phases(trace, np.array([5]), late=10)
   assert rows == [
-    {"primitive": 2, "phase": "early", "touched": True, "aim_height": 0.002, "lowest_pad": 0.0,
-     "wiped": 4.0, "stiffness_z": 300.0, "reward": 2.5},
-    {"primitive": 1, "phase": "late", "touched": False, "aim_height": 0.03, "lowest_pad": 0.03,
-     "wiped": 0.0, "stiffness_z": 900.0, "reward": -1.0},
+    {"primitive": 2, "phase": "early", "touched": True, "aim_height": 0.002, "aim_gap": 0.01,
+     "lowest_pad": 0.0, "wiped": 4.0, "stiffness_z": 300.0, "reward": 2.5},
+    {"primitive": 1, "phase": "late", "touched": False, "aim_height": 0.03, "aim_gap": 0.2,
+     "lowest_pad": 0.03, "wiped": 0.0, "stiffness_z": 900.0, "reward": -1.0},
   ]  # fmt: skip
   table = wipe_leftovers.phase_table(rows, ("atomic", "reach", "push"))
   assert [(r["phase"], r["primitive"], r["calls"]) for r in table] == [
