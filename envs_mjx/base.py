@@ -77,6 +77,11 @@ class TaskConfig:
   # lambda of that box's tanh fall-off (None: aff_scale, MAPLE's 10 per metre of L1 excess, at
   # which 1 cm past the box still pays 90 %; 100 pays 24 % there).
   coupling_box_decay: float | None = None
+  # Wipe only: the reach/push keypoint box (MAPLE's tau) narrowed in xy to the stain left (its
+  # radius plus the pad's footprint), so pushes far from the last markers score low; off: MAPLE's
+  # box at every stage. The policy's late pushes start 8-12 cm from the markers left
+  # (docs/results.md "Session 21").
+  stain_tau: bool = False
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
@@ -141,6 +146,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "couple_unscored": v.BOOL,
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "coupling_box_decay": v.optional(v.NON_NEGATIVE),
+  "stain_tau": v.BOOL,
   "skills": v.sequence_of(v.STRING, non_empty=True),
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),

@@ -185,11 +185,13 @@ class WipeEnv(PandaPrimitiveEnv):
 
   def keypoints(self, data, info):
     # MAPLE Wipe: reach and push at the centroid of the markers left, tau [.15, .25, .03].
-    _, centroid, _ = self.stain_stats(info)
+    _, centroid, radius = self.stain_stats(info)
     points = jnp.broadcast_to(centroid, (7, 1, 3))
     mask = jnp.zeros((7, 1), bool).at[2, 0].set(True).at[4, 0].set(True)
-    tau = jnp.broadcast_to(jnp.asarray(AFF_TAU), (7, 3))
-    return points, mask, tau
+    tau = jnp.asarray(AFF_TAU)
+    if self.config.stain_tau:  # no wider than the stain left plus the pad's footprint
+      tau = tau.at[:2].set(jnp.minimum(tau[:2], radius + self.tool_radius))
+    return points, mask, jnp.broadcast_to(tau, (7, 3))
 
 
 def make(config: TaskConfig) -> WipeEnv:

@@ -474,3 +474,24 @@ def test_wipe_leftovers_intervention_lowers_only_late_pushes_onto_the_table_and_
   )
   assert float(start0[2]) == pytest.approx(table_z[0] + 0.003, abs=1e-6)
   assert out[3, k + 2] == -1.0
+
+
+def test_wipe_stain_tau_narrows_the_keypoint_box_to_the_stain_left():
+  # Default: MAPLE's box at every stage. stain_tau: its xy half-widths min(MAPLE's, radius of
+  # the markers left + the pad's 4 cm footprint), z as MAPLE's; here with all 150 markers and
+  # with only the first three left (a few mm apart: the box shrinks to about the footprint).
+  h = harness("wipe")
+  narrow = envs_mjx.make("wipe", stain_tau=True)
+  info = jax.tree.map(lambda x: x[0], h.initial.info)
+  few = {**info, "alive": info["alive"].at[3:].set(0.0)}
+  for state_info in (info, few):
+    _, _, tau = h.env.keypoints(None, state_info)
+    np.testing.assert_allclose(np.asarray(tau), np.broadcast_to(wipe_task.AFF_TAU, (7, 3)))
+    _, _, radius = narrow.stain_stats(state_info)
+    _, _, tau = narrow.keypoints(None, state_info)
+    want = np.minimum(np.asarray(wipe_task.AFF_TAU[:2]), float(radius) + narrow.tool_radius)
+    np.testing.assert_allclose(np.asarray(tau)[:, :2], np.broadcast_to(want, (7, 2)), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(tau)[:, 2], wipe_task.AFF_TAU[2])
+  _, _, radius_few = narrow.stain_stats(few)
+  assert float(radius_few) < 0.02  # three neighbouring markers: the box is the footprint's
+  assert np.all(np.asarray(narrow.keypoints(None, few)[2])[:, :2] < 0.06)
