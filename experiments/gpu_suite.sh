@@ -54,6 +54,9 @@
 #                  178k, s1 at 76k instead of 66k). Six processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
+#                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL with MAPLE's keypoint box and with
+#                  stain_tau (session 21: late pushes start 8-12 cm from the last markers),
+#                  and MAPLE. Three processes.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -105,12 +108,14 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
   tail -n 5 $W/$a.log $W/$b.log
 }
 
-long_train() {  # task method: one long Wipe/Cleanup run, then its 100-episode eval
-  local t=$1 m=$2 d=$W/$1-$2-s0
+long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run, then its eval
+  local t=$1 m=$2 d=$W/$1-$2-s0${3:-}
+  shift 2
+  [ $# -gt 0 ] && shift
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli train \
     --task $t --method $m --seed 0 --num-envs 128 --preset fast --sac updates_per_epoch=512 \
     --sac prefill_env_steps=16384 --sac q_layer_norm=true --env-steps 3000000 \
-    --no-stop-at-success --time-limit $LONG_LIMIT --eval-envs 20 --no-progress --out $d \
+    --no-stop-at-success --time-limit $LONG_LIMIT --eval-envs 20 --no-progress --out $d "$@" \
     >$d.log 2>&1
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 400 python3 -m impjax.cli eval $d --episodes 100 \
     >>$d.log 2>&1
@@ -167,6 +172,12 @@ case $PIECE in
     detached_done ;;
   wc-bg)  # the detached job of LONG_PIECE=wc-bg long-start: long-bg without its Door pair
     long_wipe_cleanup
+    detached_done ;;
+  wipe-tau-bg)  # the detached job of LONG_PIECE=wipe-tau-bg long-start: Wipe, MAPLE's keypoint
+    # box against stain_tau's (narrowed to the stain left, docs/results.md "Session 21")
+    long_train wipe imp-hrl &
+    long_train wipe imp-hrl -stain-tau --env stain_tau=true &
+    long_train wipe maple &
     detached_done ;;
   suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start
     timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli reproduce --suite gpu --jobs 6 \
