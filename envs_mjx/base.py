@@ -82,6 +82,11 @@ class TaskConfig:
   # box at every stage. The policy's late pushes start 8-12 cm from the markers left
   # (docs/results.md "Session 21").
   stain_tau: bool = False
+  # Wipe only: the observation also holds the vector from the pad to the nearest marker left
+  # (SPEC's, MAPLE's condensed one, has their centroid and radius only, which lies off the
+  # stain in most of the learnt policy's failures: scattered leftovers, docs/results.md
+  # "Session 21"). Off: SPEC's observation.
+  stain_nearest_obs: bool = False
   skills: tuple[str, ...] = ("atomic", "reach", "grasp", "push", "open")
   gripper_speed: float = 0.1  # m/s per finger: a full sweep in 0.4 s (4 control steps)
   # Domain randomisation, drawn afresh on every reset.
@@ -147,6 +152,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "coupling_box_decay": v.optional(v.NON_NEGATIVE),
   "stain_tau": v.BOOL,
+  "stain_nearest_obs": v.BOOL,
   "skills": v.sequence_of(v.STRING, non_empty=True),
   "gripper_speed": v.POSITIVE,
   "table_friction": v.ordered_pair(v.NON_NEGATIVE),

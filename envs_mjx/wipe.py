@@ -140,19 +140,26 @@ class WipeEnv(PandaPrimitiveEnv):
     return 1.0 - n_alive / NUM_MARKERS, centroid, radius
 
   # ---- task -----------------------------------------------------------------------------------
+  def nearest_marker(self, ee: jax.Array, info: dict) -> jax.Array:
+    """The vector (3,) from ``ee`` to the nearest marker left (in xy); zeros with none left."""
+    d = jnp.linalg.norm(info["markers"][:, :2] - ee[:2], axis=-1)
+    i = jnp.argmin(jnp.where(info["alive"] > 0, d, jnp.inf))
+    return jnp.where(jnp.sum(info["alive"]) > 0, info["markers"][i] - ee, 0.0)
+
   def _task_obs(self, data, info):
     ee, _ = self.ee_pose(data)
     frac, centroid, radius = self.stain_stats(info)
     to_centroid = centroid - ee
-    return jnp.concatenate(
-      [
-        jnp.stack([frac, radius]),
-        centroid,
-        to_centroid,
-        jnp.stack([jnp.linalg.norm(to_centroid), info["contact_prev"]]),
-        jnp.atleast_1d(self.tool_force(data) / 100.0),
-      ]
-    )
+    parts = [
+      jnp.stack([frac, radius]),
+      centroid,
+      to_centroid,
+      jnp.stack([jnp.linalg.norm(to_centroid), info["contact_prev"]]),
+      jnp.atleast_1d(self.tool_force(data) / 100.0),
+    ]
+    if self.config.stain_nearest_obs:
+      parts.append(self.nearest_marker(ee, info))
+    return jnp.concatenate(parts)
 
   def _task_reward(self, data, info):
     alive, contact = self.wipe_markers(data, info)

@@ -56,7 +56,8 @@
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
 #                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL with MAPLE's keypoint box and with
 #                  stain_tau (session 21: late pushes start 8-12 cm from the last markers),
-#                  and MAPLE. Three processes.
+#                  with stain_nearest_obs (the failures left: scattered leftovers), and
+#                  MAPLE. Four processes.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -177,6 +178,7 @@ case $PIECE in
     # box against stain_tau's (narrowed to the stain left, docs/results.md "Session 21")
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -stain-tau --env stain_tau=true &
+    long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
     detached_done ;;
   suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start

@@ -15,6 +15,7 @@ import functools
 import os
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -495,3 +496,33 @@ def test_wipe_stain_tau_narrows_the_keypoint_box_to_the_stain_left():
   _, _, radius_few = narrow.stain_stats(few)
   assert float(radius_few) < 0.02  # three neighbouring markers: the box is the footprint's
   assert np.all(np.asarray(narrow.keypoints(None, few)[2])[:, :2] < 0.06)
+
+
+def test_wipe_stain_nearest_obs_adds_the_vector_to_the_nearest_marker_left():
+  # Off (SPEC's observation): as before. On: three more entries, the vector from the pad to
+  # the nearest marker left in xy, found here by brute force over the markers; with two
+  # markers left at known places, the nearer one; with none left, zeros.
+  h = harness("wipe")
+  near = envs_mjx.make("wipe", stain_nearest_obs=True)
+  data = jax.tree.map(lambda x: x[0], h.initial.data)
+  info = jax.tree.map(lambda x: x[0], h.initial.info)
+  base_obs = np.asarray(h.env._task_obs(data, info))
+  obs = np.asarray(near._task_obs(data, info))
+  np.testing.assert_allclose(obs[: base_obs.size], base_obs)
+  ee = np.asarray(near.ee_pose(data)[0])
+  markers = np.asarray(info["markers"])
+  i = np.argmin(np.linalg.norm(markers[:, :2] - ee[:2], axis=-1))
+  np.testing.assert_allclose(obs[base_obs.size :], markers[i] - ee, atol=1e-6)
+  alive = np.zeros(wipe_task.NUM_MARKERS, np.float32)
+  alive[[0, 149]] = 1.0
+  two = {**info, "alive": jnp.asarray(alive)}
+  j = (
+    0
+    if np.linalg.norm(markers[0, :2] - ee[:2]) < np.linalg.norm(markers[149, :2] - ee[:2])
+    else 149
+  )
+  np.testing.assert_allclose(
+    np.asarray(near.nearest_marker(jnp.asarray(ee), two)), markers[j] - ee, atol=1e-6
+  )
+  none = {**info, "alive": jnp.zeros(wipe_task.NUM_MARKERS)}
+  np.testing.assert_array_equal(np.asarray(near.nearest_marker(jnp.asarray(ee), none)), 0.0)
