@@ -79,8 +79,8 @@ class TaskConfig:
   coupling_box_decay: float | None = None
   # Wipe only: the reach/push keypoint box (MAPLE's tau) narrowed in xy to the stain left (its
   # radius plus the pad's footprint), so pushes far from the last markers score low; off: MAPLE's
-  # box at every stage. The policy's late pushes start 8-12 cm from the markers left
-  # (docs/results.md "Session 21").
+  # box at every stage. The policy's late pushes start 8-12 cm from the markers left, but a
+  # fork of the Wipe run with it on learnt less (68 % against 82 %, docs/results.md "Session 21").
   stain_tau: bool = False
   # Wipe only: the observation also holds the vector from the pad to the nearest marker left
   # (SPEC's, MAPLE's condensed one, has their centroid and radius only, which lies off the

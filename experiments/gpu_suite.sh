@@ -54,10 +54,9 @@
 #                  178k, s1 at 76k instead of 66k). Six processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
-#                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL with MAPLE's keypoint box and with
-#                  stain_tau (session 21: late pushes start 8-12 cm from the last markers),
-#                  with stain_nearest_obs (the failures left: scattered leftovers), and
-#                  MAPLE. Four processes.
+#                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL at the defaults and with
+#                  stain_nearest_obs (session 21: the failures left are scattered leftovers),
+#                  and MAPLE. Three processes (stain_tau, measured on the CPU, did not help).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -174,10 +173,9 @@ case $PIECE in
   wc-bg)  # the detached job of LONG_PIECE=wc-bg long-start: long-bg without its Door pair
     long_wipe_cleanup
     detached_done ;;
-  wipe-tau-bg)  # the detached job of LONG_PIECE=wipe-tau-bg long-start: Wipe, MAPLE's keypoint
-    # box against stain_tau's (narrowed to the stain left, docs/results.md "Session 21")
+  wipe-tau-bg)  # the detached job of LONG_PIECE=wipe-tau-bg long-start: Wipe, SPEC's observation
+    # against stain_nearest_obs's (docs/results.md "Session 21"), and MAPLE
     long_train wipe imp-hrl &
-    long_train wipe imp-hrl -stain-tau --env stain_tau=true &
     long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
     detached_done ;;
