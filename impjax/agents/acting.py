@@ -137,13 +137,6 @@ class _EvalCarry:
   final: Any = None  # `final_fn`'s pytree (leading axis N) at the step the first episode ended
 
 
-def _where_active(active: jax.Array, new: Any, old: Any) -> Any:
-  """``new`` where the env's first episode is still running (``active`` [N]), else ``old``."""
-  return jax.tree.map(
-    lambda a, b: jnp.where(active.reshape(active.shape + (1,) * (a.ndim - 1)), a, b), new, old
-  )
-
-
 def _eval_carry0(
   state: Any, num_envs: int, num_control_steps: int, stages: tuple[str, ...] = ()
 ) -> _EvalCarry:
@@ -264,7 +257,7 @@ def make_evaluator(
         stages={
           k: c.stages[k] | (c.active & v) for k, v in stage_fn(ns).items()
         },  # the step that ends an episode counts, as for success
-        final=None if final_fn is None else _where_active(c.active, final_fn(ns), c.final),
+        final=None if final_fn is None else _select(c.active, final_fn(ns), c.final),
       )
       trace = {}
       if record_trace:
