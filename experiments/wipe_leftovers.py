@@ -28,25 +28,15 @@ import sys
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 def leftover_groups(points: np.ndarray, link: float) -> np.ndarray:
-  """Group labels (0..G-1) of ``points`` [n, 2] under single linkage at distance ``link``."""
-  n = len(points)
-  labels = np.full(n, -1)
+  """Group labels (0..G-1) of ``points`` [n, 2] under single linkage at distance ``link``: the
+  connected components of the graph joining points closer than ``link``."""
   d = np.linalg.norm(points[:, None] - points[None], axis=-1)
-  g = 0
-  for i in range(n):
-    if labels[i] >= 0:
-      continue
-    labels[i], todo = g, [i]
-    while todo:
-      j = todo.pop()
-      for k in np.flatnonzero((d[j] < link) & (labels < 0)):
-        labels[k] = g
-        todo.append(k)
-    g += 1
-  return labels
+  return connected_components(csr_matrix(d < link), directed=False)[1]
 
 
 def episode_leftovers(alive: np.ndarray, markers: np.ndarray, tool: np.ndarray, radius: float):
