@@ -227,11 +227,11 @@ def evaluate_leftovers(
   from impjax import checkpoint
   from impjax.agents import acting
 
+  if at_centroid and press_late is None:  # before the run is read: the cheaper message first
+    raise ValueError("--at-centroid changes the late pushes of --press-late: give both")
   run = checkpoint.load_params(run_dir, kind)
   if run.config["task"] != "wipe":
     raise ValueError(f"{run_dir} is a {run.config['task']} run; this reads Wipe's markers")
-  if at_centroid and press_late is None:
-    raise ValueError("--at-centroid changes the late pushes of --press-late: give both")
   env = run.env if press_late is None else pressing_late(run.env, late, *press_late, at_centroid)
   evaluator = acting.make_evaluator(
     env,
@@ -331,6 +331,16 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--json", default=None)
   args = p.parse_args(argv)
   try:
+    from impjax import validation
+
+    validation.check_args(
+      args,
+      {
+        "episodes": validation.POSITIVE_INT,
+        "seed": validation.SEED,
+        "late": validation.NON_NEGATIVE_INT,
+      },
+    )
     press = None if args.press_late is None else tuple(args.press_late)
     r = evaluate_leftovers(
       args.run_dir, args.episodes, args.kind, args.seed, args.late, press, args.at_centroid

@@ -108,3 +108,22 @@ def test_calls_split_into_phases_at_the_markers_left_when_they_start():
   assert table[0]["touched"] == 1.0 and table[0]["wiped_per_call"] == 4.0
   assert table[0]["reward_touched"] == 2.5 and np.isnan(table[0]["reward_untouched"])
   assert table[1]["reward_untouched"] == -1.0
+
+
+@pytest.mark.parametrize(
+  "argv, message",
+  [
+    (["--episodes", "0"], "--episodes"),
+    (["--late", "-1"], "--late"),
+    (["--at-centroid"], "--press-late"),
+  ],
+)
+def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
+  # Flags are checked before any run is read; a folder with no run says so (no traceback).
+  assert wipe_leftovers.main([str(tmp_path), *argv]) == 2
+  assert message in capsys.readouterr().err
+
+
+def test_a_folder_without_a_run_is_a_clear_error(tmp_path, capsys):
+  assert wipe_leftovers.main([str(tmp_path / "nowhere")]) == 2
+  assert "wipe_leftovers: error:" in capsys.readouterr().err
