@@ -57,6 +57,9 @@
 #                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL at the defaults and with
 #                  stain_nearest_obs (session 21: the failures left are scattered leftovers),
 #                  and MAPLE. Three processes (stain_tau, measured on the CPU, did not help).
+#                  LONG_PIECE=cleanup-bg: Cleanup IMP-HRL and MAPLE alone, two processes, so
+#                  each gets half the GPU (session 22: Wipe has its CPU runs, Cleanup is 0 %
+#                  everywhere and too slow for the CPU at ~25 env steps/s).
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -178,6 +181,10 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
+    detached_done ;;
+  cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
+    long_train cleanup imp-hrl &
+    long_train cleanup maple &
     detached_done ;;
   suite-bg)  # the detached job of LONG_PIECE=suite-bg long-start
     timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli reproduce --suite gpu --jobs 6 \
