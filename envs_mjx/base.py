@@ -70,6 +70,13 @@ class TaskConfig:
   # 1 - w (1 - a_K): without it those calls score 1 at any stiffness, and they make the
   # episodes' max forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
   couple_unscored: bool = True
+  # Unscored primitives scored as placed ones, 1 + w a_K (MAPLE scores them 1, as a placed
+  # call), instead of couple_unscored's 1 - w (1 - a_K): then the coupling pays every call the
+  # same compliance bonus, and no primitive ~4.5 a call more than another for being scored
+  # (Wipe: IMP-HRL makes no atomic calls, MAPLE's are 80 % atomic, docs/results.md "Session
+  # 22"). With bootstrapping through episode ends and a discount per call, a bonus on every call
+  # is worth b / (1 - discount) whichever calls follow, so it does not favour short calls.
+  coupling_unscored_bonus: bool = False
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
   # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
@@ -149,6 +156,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "stiffness_aff_scale": v.NON_NEGATIVE,
   "coupling_weight": v.PROBABILITY,
   "couple_unscored": v.BOOL,
+  "coupling_unscored_bonus": v.BOOL,
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "coupling_box_decay": v.optional(v.NON_NEGATIVE),
   "stain_tau": v.BOOL,
@@ -499,7 +507,9 @@ class PandaPrimitiveEnv:
           point, points[prim_id], mask[prim_id], tau[prim_id] * cfg.coupling_box_scale, decay
         )
       a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
-      if cfg.couple_unscored:
+      if cfg.coupling_unscored_bonus:
+        unscored = affordance.coupled_affordance(jnp.ones(()), a_k, cfg.coupling_weight)
+      elif cfg.couple_unscored:
         unscored = affordance.unscored_coupled_affordance(a_k, cfg.coupling_weight)
     else:
       a = a_pos

@@ -526,3 +526,28 @@ def test_wipe_stain_nearest_obs_adds_the_vector_to_the_nearest_marker_left():
   )
   none = {**info, "alive": jnp.zeros(wipe_task.NUM_MARKERS)}
   np.testing.assert_array_equal(np.asarray(near.nearest_marker(jnp.asarray(ee), none)), 0.0)
+
+
+def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
+  """``coupling_unscored_bonus``: atomic, reach_osc and open score as a placed call,
+  ``1 + w a_K`` (1.3 at K_min, 1 + w (1 - tanh 1) at K_max for w = 0.3), never below MAPLE's 1;
+  the scored grasp is unchanged."""
+  h = harness("door")
+  bonus = envs_mjx.make("door", coupling_unscored_bonus=True)
+  assert not h.env.config.coupling_unscored_bonus  # off by default
+  one = jax.tree.map(lambda x: x[0], h.initial)
+  params = jax.numpy.zeros(h.env.max_param_dim)
+  ctrl = h.env.config.controller
+  stiff, soft = jax.numpy.full((4,), ctrl.k_max), jax.numpy.full((4,), ctrl.k_min)
+  names = dict(zip(h.env.primitive_names, h.env._skill_ids))
+
+  def aff(env, name, k):
+    return float(
+      env.primitive_affordance(one.data, one.info, jax.numpy.int32(names[name]), params, k)
+    )
+
+  for name in ("atomic", "reach_osc", "open"):
+    assert aff(bonus, name, soft) == pytest.approx(1.3, abs=1e-6)
+    assert aff(bonus, name, stiff) == pytest.approx(1 + 0.3 * (1 - np.tanh(1.0)), abs=1e-6)
+  for k in (soft, stiff):
+    assert aff(bonus, "grasp", k) == pytest.approx(aff(h.env, "grasp", k), abs=1e-6)
