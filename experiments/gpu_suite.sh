@@ -57,6 +57,10 @@
 #                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL at the defaults and with
 #                  stain_nearest_obs (session 21: the failures left are scattered leftovers),
 #                  and MAPLE. Three processes (stain_tau, measured on the CPU, did not help).
+#                  LONG_PIECE=ubonus-bg: `coupling_unscored_bonus` (unscored calls scored as
+#                  placed ones) on Wipe IMP-HRL beside today's default, and its Lift/Door
+#                  replicas beside today's (session 22: the default pays a scored call 4.5
+#                  more, and IMP-HRL's Wipe policy makes no atomic call). Six processes.
 #                  LONG_PIECE=cleanup-bg: Cleanup IMP-HRL and MAPLE alone, two processes, so
 #                  each gets half the GPU (session 22: Wipe has its CPU runs, Cleanup is 0 %
 #                  everywhere and too slow for the CPU at ~25 env steps/s).
@@ -222,6 +226,11 @@ case $PIECE in
   disc-bg)  # the detached job of LONG_PIECE=disc-bg long-start
     variant_replicas default "" g095 "--sac discount=0.95" \
       maple-g095 "--methods maple --sac discount=0.95" ;;
+  ubonus-bg)  # the detached job of LONG_PIECE=ubonus-bg long-start: unscored calls scored as
+    # placed ones (docs/design.md, session 22) on Wipe beside today's, and Lift/Door replicas
+    long_train wipe imp-hrl &
+    long_train wipe imp-hrl -ubonus --env coupling_unscored_bonus=true &
+    variant_replicas default "" ubonus "--env coupling_unscored_bonus=true" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
