@@ -385,14 +385,9 @@ def test_wipe_force_term_uses_the_per_control_step_sample():
   assert with_forces(100.0, 100.0) == pytest.approx(calm - 0.01 * 100.0 / 1.5, abs=1e-5)
 
 
-def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
-  """Door's atomic, reach_osc and open have no keypoint (affordance 1, MAPLE's). With
-  ``couple_unscored`` (the default) a stiff call scores ``1 - w tanh(1)`` and a compliant one
-  1; the scored grasp is the same either way."""
-  h = harness("door")
-  coupled = envs_mjx.make("door", couple_unscored=True, coupling_weight=0.1)
-  uncoupled = envs_mjx.make("door", couple_unscored=False, coupling_weight=0.1)
-  assert h.env.config.couple_unscored  # the default
+def _door_affordance(h):
+  """``aff(env, primitive name, K)`` of a zero-parameter call from Door's first initial state,
+  and K_max, K_min on every axis."""
   one = jax.tree.map(lambda x: x[0], h.initial)
   params = jax.numpy.zeros(h.env.max_param_dim)
   ctrl = h.env.config.controller
@@ -404,6 +399,18 @@ def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
       env.primitive_affordance(one.data, one.info, jax.numpy.int32(names[name]), params, k)
     )
 
+  return aff, stiff, soft
+
+
+def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
+  """Door's atomic, reach_osc and open have no keypoint (affordance 1, MAPLE's). With
+  ``couple_unscored`` (the default) a stiff call scores ``1 - w tanh(1)`` and a compliant one
+  1; the scored grasp is the same either way."""
+  h = harness("door")
+  coupled = envs_mjx.make("door", couple_unscored=True, coupling_weight=0.1)
+  uncoupled = envs_mjx.make("door", couple_unscored=False, coupling_weight=0.1)
+  assert h.env.config.couple_unscored  # the default
+  aff, stiff, soft = _door_affordance(h)
   for name in ("atomic", "reach_osc", "open"):
     assert aff(uncoupled, name, stiff) == 1.0
     assert aff(coupled, name, stiff) == pytest.approx(1 - 0.1 * np.tanh(1.0), abs=1e-6)
@@ -535,17 +542,7 @@ def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
   h = harness("door")
   bonus = envs_mjx.make("door", coupling_unscored_bonus=True)
   assert not h.env.config.coupling_unscored_bonus  # off by default
-  one = jax.tree.map(lambda x: x[0], h.initial)
-  params = jax.numpy.zeros(h.env.max_param_dim)
-  ctrl = h.env.config.controller
-  stiff, soft = jax.numpy.full((4,), ctrl.k_max), jax.numpy.full((4,), ctrl.k_min)
-  names = dict(zip(h.env.primitive_names, h.env._skill_ids))
-
-  def aff(env, name, k):
-    return float(
-      env.primitive_affordance(one.data, one.info, jax.numpy.int32(names[name]), params, k)
-    )
-
+  aff, stiff, soft = _door_affordance(h)
   for name in ("atomic", "reach_osc", "open"):
     assert aff(bonus, name, soft) == pytest.approx(1.3, abs=1e-6)
     assert aff(bonus, name, stiff) == pytest.approx(1 + 0.3 * (1 - np.tanh(1.0)), abs=1e-6)
