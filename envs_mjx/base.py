@@ -71,11 +71,11 @@ class TaskConfig:
   # episodes' max forces on Lift and Door (docs/data/cpu-2026-12-18/forces/).
   couple_unscored: bool = True
   # Unscored primitives scored as placed ones, 1 + w a_K (MAPLE scores them 1, as a placed
-  # call), instead of couple_unscored's 1 - w (1 - a_K): then the coupling pays every call the
-  # same compliance bonus, and no primitive ~4.5 a call more than another for being scored
-  # (Wipe: IMP-HRL makes no atomic calls, MAPLE's are 80 % atomic, docs/results.md "Session
-  # 22"). With bootstrapping through episode ends and a discount per call, a bonus on every call
-  # is worth b / (1 - discount) whichever calls follow, so it does not favour short calls.
+  # call), in place of couple_unscored's 1 - w (1 - a_K) (which it overrides): the coupling
+  # then pays no primitive ~4.5 a call more than another for being scored (Wipe: IMP-HRL makes
+  # no atomic calls, MAPLE's are 80 % atomic). Measured, it does not help: a Wipe run with it
+  # turned to atomic calls hovering compliant above the table, which take the whole bonus at no
+  # cost to the task (docs/results.md "Session 22"). Off.
   coupling_unscored_bonus: bool = False
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
