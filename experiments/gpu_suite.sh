@@ -82,8 +82,10 @@ mkdir -p "$OUT"
 # optax, orbax). The tracked tree plus those must stay under the device's 64 MiB: carry
 # .whl-min, the same with mujoco/mjx/test_data/ zipped out of the mjx wheel (`zip -d`, 12.0 MB;
 # also brax/experimental/, brax's *_test.py, trimesh's viewer.zip: 11.7 MB), as WHEELS=.whl-min.
-# The tracked tree is 48.9 MB (2026-12-20, session 19; most world-frame params left it), so ~61 of
-# 67.1 MB go with a call: export new records' policies only, and watch the total.
+# The tracked tree is 56.8 MB (2026-12-21, session 22), 54.4 MB of it docs/data, so with
+# .whl-min (11.8 MB) and tar's per-file overhead a call is refused as over 64 MiB. No piece reads
+# docs/data: move it aside for the session's device calls and back before any commit
+# (`mkdir -p /work/hold && mv docs/data /work/hold/`, then `mv /work/hold/data docs/`).
 if [ ! -f /tmp/site/.impjax-installed ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
     --target /tmp/site "${WHEELS:-.whl}"/*.whl >/dev/null 2>&1 || { echo "wheel install failed"; exit 3; }
