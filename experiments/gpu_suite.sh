@@ -64,6 +64,11 @@
 #                  LONG_PIECE=cleanup-bg: Cleanup IMP-HRL and MAPLE alone, two processes, so
 #                  each gets half the GPU (session 22: Wipe has its CPU runs, Cleanup is 0 %
 #                  everywhere and too slow for the CPU at ~25 env steps/s).
+#                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
+#                  with the unscored term, at the earlier default (w 0.1, placed primitives
+#                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
+#                  the coupling pays a scored Wipe call 4.5 more than an atomic one, and IMP-HRL
+#                  learns Wipe ~3x later than case1 and MAPLE on the CPU). Four processes.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -233,6 +238,12 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -ubonus --env coupling_unscored_bonus=true &
     variant_replicas default "" ubonus "--env coupling_unscored_bonus=true" ;;
+  wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
+    long_train wipe imp-hrl &
+    long_train wipe imp-hrl -w01 --env coupling_weight=0.1 --env couple_unscored=false &
+    long_train wipe case1 &
+    long_train wipe maple &
+    detached_done ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
