@@ -77,6 +77,14 @@ class TaskConfig:
   # turned to atomic calls hovering compliant above the table, which take the whole bonus at no
   # cost to the task (docs/results.md "Session 22"). Off.
   coupling_unscored_bonus: bool = False
+  # Placed primitives pay the stiffness term as a tax, a_pos (1 - w (1 - a_K)), in place of the
+  # bonus a_pos (1 + w a_K): with the unscored term (couple_unscored) every primitive then pays
+  # the same price for stiffness and none scores more for being scored. The bonus pays a
+  # placed call 15 w (4.5) more than an unscored one at any stiffness, and IMP-HRL's Wipe
+  # policies make no atomic call and learn ~3x later than the coupling-free case1
+  # (docs/results.md "Session 22"). At w = 0.3 a placed call at K_max pays 15 w tanh(1) = 3.4.
+  # The bonus box (coupling_box_scale, coupling_box_decay) does not apply to it.
+  coupling_tax: bool = False
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
   # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
@@ -157,6 +165,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "coupling_weight": v.PROBABILITY,
   "couple_unscored": v.BOOL,
   "coupling_unscored_bonus": v.BOOL,
+  "coupling_tax": v.BOOL,
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "coupling_box_decay": v.optional(v.NON_NEGATIVE),
   "stain_tau": v.BOOL,
@@ -506,7 +515,10 @@ class PandaPrimitiveEnv:
         a_bonus = affordance.position_affordance(
           point, points[prim_id], mask[prim_id], tau[prim_id] * cfg.coupling_box_scale, decay
         )
-      a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
+      if cfg.coupling_tax:
+        a = affordance.taxed_affordance(a_pos, a_k, cfg.coupling_weight)
+      else:
+        a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
       if cfg.coupling_unscored_bonus:
         unscored = affordance.coupled_affordance(jnp.ones(()), a_k, cfg.coupling_weight)
       elif cfg.couple_unscored:

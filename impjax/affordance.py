@@ -80,6 +80,17 @@ def unscored_coupled_affordance(a_stiff: jax.Array, weight: float = COUPLING_WEI
   return 1.0 - weight * (1.0 - a_stiff)
 
 
+def taxed_affordance(
+  a_pos: jax.Array, a_stiff: jax.Array, weight: float = COUPLING_WEIGHT
+) -> jax.Array:
+  """``a_pos (1 - w (1 - a_K))``: MAPLE's position affordance times the unscored primitives'
+  stiffness term (`TaskConfig.coupling_tax`), so a placed call pays for stiffness as an
+  unscored one does and earns no bonus: ``a_pos`` at K_min, ``a_pos (1 - w tanh(lambda_K))``
+  at K_max (a penalty of at most ``15 w tanh(lambda_K)`` over MAPLE's, 3.4 at w = 0.3).
+  """
+  return a_pos * unscored_coupled_affordance(a_stiff, weight)
+
+
 def affordance_penalty(affordance: jax.Array, factor: float = 15.0) -> jax.Array:
   """The reward term ``-factor * (1 - a)`` (MAPLE's ``aff_penalty_fac``)."""
   return -factor * (1.0 - affordance)

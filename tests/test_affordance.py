@@ -99,6 +99,22 @@ def test_unscored_coupling_formula():
   assert spread == pytest.approx(bonus)
 
 
+def test_taxed_coupling_formula():
+  """``coupling_tax``: a placed call scores a_pos (1 - w (1 - a_K)), never above MAPLE's a_pos,
+  so at a_pos = 1 it scores exactly as an unscored call at the same stiffness."""
+  t = lambda p, k, w=0.3: float(affordance.taxed_affordance(jnp.float32(p), jnp.float32(k), w))
+  assert t(1.0, 1.0) == pytest.approx(1.0)  # placed and compliant: MAPLE's, no bonus
+  assert t(1.0, 1 - math.tanh(1.0)) == pytest.approx(1 - 0.3 * math.tanh(1.0))  # at K_max
+  assert t(0.5, 0.5) == pytest.approx(0.5 * 0.85)
+  assert t(0.0, 1.0) == 0.0
+  for k in (0.2, 0.6, 1.0):
+    assert t(1.0, k) == pytest.approx(float(affordance.unscored_coupled_affordance(k, 0.3)))
+  # (c) holds: stiffer scores lower inside the box; the most it costs over MAPLE is 15 w tanh 1.
+  penalty = lambda k: float(affordance.affordance_penalty(affordance.taxed_affordance(1.0, k)))
+  assert penalty(1.0) > penalty(0.5) > penalty(1 - math.tanh(1.0))
+  assert penalty(1 - math.tanh(1.0)) == pytest.approx(-15 * 0.3 * math.tanh(1.0), rel=1e-5)
+
+
 def test_penalty():
   assert float(affordance.affordance_penalty(jnp.float32(0.25))) == pytest.approx(-11.25)
 

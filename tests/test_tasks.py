@@ -535,6 +535,24 @@ def test_wipe_stain_nearest_obs_adds_the_vector_to_the_nearest_marker_left():
   np.testing.assert_array_equal(np.asarray(near.nearest_marker(jnp.asarray(ee), none)), 0.0)
 
 
+def test_coupling_tax_prices_stiffness_alike_on_every_primitive():
+  """``coupling_tax``: the scored grasp scores MAPLE's a_pos at K_min and a_pos (1 - w tanh 1)
+  at K_max (no bonus); the unscored calls keep the default's 1 - w (1 - a_K)."""
+  h = harness("door")
+  tax = envs_mjx.make("door", coupling_tax=True)
+  maple = envs_mjx.make("door", method="maple")
+  assert not h.env.config.coupling_tax  # off by default
+  aff, stiff, soft = _door_affordance(h)
+  a_pos = aff(maple, "grasp", soft)
+  assert a_pos > 0.05  # the zero-parameter grasp is scored, so the check below can fail
+  assert aff(h.env, "grasp", soft) == pytest.approx(1.3 * a_pos, rel=1e-5)  # the default's bonus
+  assert aff(tax, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
+  assert aff(tax, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.3 * np.tanh(1.0)), rel=1e-5)
+  for name in ("atomic", "reach_osc", "open"):
+    for k in (soft, stiff):
+      assert aff(tax, name, k) == pytest.approx(aff(h.env, name, k), abs=1e-6)
+
+
 def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
   """``coupling_unscored_bonus``: atomic, reach_osc and open score as a placed call,
   ``1 + w a_K`` (1.3 at K_min, 1 + w (1 - tanh 1) at K_max for w = 0.3), never below MAPLE's 1;
