@@ -69,6 +69,9 @@
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
 #                  the coupling pays a scored Wipe call 4.5 more than an atomic one, and IMP-HRL
 #                  learns Wipe ~3x later than case1 and MAPLE on the CPU). Four processes.
+#                  LONG_PIECE=tax-bg: `coupling_tax` (placed calls pay the stiffness term as
+#                  unscored ones do, no bonus; session 23) on Wipe IMP-HRL beside today's
+#                  default, and its Lift/Door replicas beside today's. Six processes.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
@@ -244,6 +247,10 @@ case $PIECE in
     long_train wipe case1 &
     long_train wipe maple &
     detached_done ;;
+  tax-bg)  # the detached job of LONG_PIECE=tax-bg long-start
+    long_train wipe imp-hrl &
+    long_train wipe imp-hrl -tax --env coupling_tax=true &
+    variant_replicas default "" tax "--env coupling_tax=true" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
