@@ -363,7 +363,8 @@ def grasp_label(cfg: dict[str, Any]) -> str:
 
 
 def coupling_label(cfg: dict[str, Any]) -> str:
-  """'w 0.3, unscored too' / 'w 0.1' (', bonus box x0.5' where `coupling_box_scale` is not 1):
+  """'w 0.3, unscored too' / 'w 0.1' (', tax on placed' with `coupling_tax`, ', unscored
+  bonus' with `coupling_unscored_bonus`, ', bonus box x0.5' where `coupling_box_scale` is not 1):
   the stiffness coupling a run's config.json says it
   trained with (records before it was recorded: w = 0.1, scored primitives only); 'none' for
   a method without it (MAPLE)."""
@@ -375,6 +376,10 @@ def coupling_label(cfg: dict[str, Any]) -> str:
   if "coupling_weight" not in env:
     return "n/a"
   label = f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
+  if env.get("coupling_tax"):
+    label += ", tax on placed"
+  if env.get("coupling_unscored_bonus"):
+    label += ", unscored bonus"
   scale, decay = env.get("coupling_box_scale", 1.0), env.get("coupling_box_decay")
   if scale != 1.0 or decay is not None:
     label += f", bonus box x{scale:g}" + ("" if decay is None else f" decay {decay:g}")

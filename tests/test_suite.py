@@ -124,6 +124,12 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
     )
     == "w 0.3, unscored too, bonus box x0.5 decay 100"
   )
+  for key, words in (
+    ("coupling_tax", "tax on placed"),
+    ("coupling_unscored_bonus", "unscored bonus"),
+  ):
+    cfg = {"task": "door", "method": "imp-hrl", "env_overrides": {**variant, key: True}}
+    assert suite.coupling_label(cfg) == f"w 0.3, unscored too, {words}"
   assert (
     suite.coupling_label({"task": "door", "method": "maple", "env_overrides": variant}) == "none"
   )
