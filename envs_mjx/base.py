@@ -83,7 +83,7 @@ class TaskConfig:
   # placed call 15 w (4.5) more than an unscored one at any stiffness, and IMP-HRL's Wipe
   # policies make no atomic call and learn ~3x later than the coupling-free case1
   # (docs/results.md "Session 22"). At w = 0.3 a placed call at K_max pays 15 w tanh(1) = 3.4.
-  # The bonus box (coupling_box_scale, coupling_box_decay) does not apply to it.
+  # The bonus box (coupling_box_scale, coupling_box_decay) has nothing to shape then: an error.
   coupling_tax: bool = False
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
@@ -138,6 +138,13 @@ class TaskConfig:
       raise ValueError(
         f"control_dt / sim_dt = {n_sub:.0f} physics substeps per control step; at most "
         f"{MAX_SUBSTEPS}: raise sim_dt"
+      )
+    if self.coupling_tax and (
+      self.coupling_box_scale != 1.0 or self.coupling_box_decay is not None
+    ):
+      raise ValueError(
+        "coupling_box_scale / coupling_box_decay shape the compliance bonus, which coupling_tax "
+        "replaces: drop them or turn coupling_tax off"
       )
     # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
     k_max = self.controller.k_max
@@ -509,15 +516,15 @@ class PandaPrimitiveEnv:
       a_k = affordance.stiffness_affordance(
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
-      a_bonus = None  # MAPLE's box for the bonus too
-      if cfg.coupling_box_scale != 1.0 or cfg.coupling_box_decay is not None:
-        decay = cfg.aff_scale if cfg.coupling_box_decay is None else cfg.coupling_box_decay
-        a_bonus = affordance.position_affordance(
-          point, points[prim_id], mask[prim_id], tau[prim_id] * cfg.coupling_box_scale, decay
-        )
       if cfg.coupling_tax:
         a = affordance.taxed_affordance(a_pos, a_k, cfg.coupling_weight)
       else:
+        a_bonus = None  # MAPLE's box for the bonus too
+        if cfg.coupling_box_scale != 1.0 or cfg.coupling_box_decay is not None:
+          decay = cfg.aff_scale if cfg.coupling_box_decay is None else cfg.coupling_box_decay
+          a_bonus = affordance.position_affordance(
+            point, points[prim_id], mask[prim_id], tau[prim_id] * cfg.coupling_box_scale, decay
+          )
         a = affordance.coupled_affordance(a_pos, a_k, cfg.coupling_weight, a_bonus)
       if cfg.coupling_unscored_bonus:
         unscored = affordance.coupled_affordance(jnp.ones(()), a_k, cfg.coupling_weight)

@@ -76,6 +76,8 @@ API_CASES = [
   ("env", {"control_dt": 0.0123}, "whole multiple"),
   ("env", {"sim_dt": 1e-7}, "physics substeps per control step; at most 1000"),
   ("env", {"method": "mapel"}, "unknown method 'mapel'"),
+  ("env", {"coupling_tax": True, "coupling_box_scale": 0.5}, "coupling_tax replaces"),
+  ("env", {"coupling_tax": True, "coupling_box_decay": 100.0}, "coupling_tax replaces"),
   ("sac", {"batch_size": 0}, "batch_size must be a positive integer, got 0"),
   ("sac", {"batch_size": "abc"}, "batch_size must be a positive integer, got 'abc'"),
   ("sac", {"batch_size": True}, "batch_size must be a positive integer, got True"),
