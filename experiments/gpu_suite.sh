@@ -64,6 +64,12 @@
 #                  LONG_PIECE=cleanup-bg: Cleanup IMP-HRL and MAPLE alone, two processes, so
 #                  each gets half the GPU (session 22: Wipe has its CPU runs, Cleanup is 0 %
 #                  everywhere and too slow for the CPU at ~25 env steps/s).
+#                  LONG_PIECE=cleanup-scale-bg: the same two at 1,024 envs with the `massive`
+#                  preset (8 SGD steps of 8,192 rows per vector step, LayerNorm critics, 4M-row
+#                  replay, entropy phase 500k env steps), up to MAPLE's 30M env steps: the
+#                  128-env runs reached 330k in 1,300 s (session 10, 0 %), a few percent of
+#                  MAPLE's budget; here the env budget, not the update count, is the question.
+#                  The massive preset's learning is not measured on any task yet (issue 17).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -125,14 +131,17 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
   tail -n 5 $W/$a.log $W/$b.log
 }
 
+# long_train's size and learner: 128 envs, `fast` with 4 SGD steps of 512 per 16 env steps and
+# LayerNorm critics (the session-10 H100 runs). A piece may set its own.
+LT_BASE=(--num-envs 128 --preset fast --sac updates_per_epoch=512 --sac prefill_env_steps=16384
+  --sac q_layer_norm=true --env-steps 3000000)
 long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run, then its eval
   local t=$1 m=$2 d=$W/$1-$2-s0${3:-}
   shift 2
   [ $# -gt 0 ] && shift
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli train \
-    --task $t --method $m --seed 0 --num-envs 128 --preset fast --sac updates_per_epoch=512 \
-    --sac prefill_env_steps=16384 --sac q_layer_norm=true --env-steps 3000000 \
-    --no-stop-at-success --time-limit $LONG_LIMIT --eval-envs 20 --no-progress --out $d "$@" \
+    --task $t --method $m --seed 0 "${LT_BASE[@]}" --no-stop-at-success \
+    --time-limit $LONG_LIMIT --eval-envs 20 --no-progress --out $d "$@" \
     >$d.log 2>&1
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 400 python3 -m impjax.cli eval $d --episodes 100 \
     >>$d.log 2>&1
@@ -195,6 +204,11 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
+    detached_done ;;
+  cleanup-scale-bg)  # the detached job of LONG_PIECE=cleanup-scale-bg long-start
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
+    long_train cleanup imp-hrl -massive &
+    long_train cleanup maple -massive &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &
