@@ -29,6 +29,23 @@ def _error(msg: str) -> int:
   return 2
 
 
+def uncached_compile_note(env_config: Any) -> str | None:
+  """What the compile cache cannot save for this env, for the run's log (None: nothing).
+
+  JAX does not write a persistent-cache entry for a program with host callbacks
+  (`jax._src.compiler._cache_write`), and the "c" backend's physics is host callbacks, so a run
+  on it compiles its rollout, epoch and eval programs again at every start and resume while the
+  start-up line still says "cache on".
+  """
+  if getattr(env_config, "backend", "mjx") != "c":
+    return None
+  return (
+    "backend=c: programs that call MuJoCo C (host callbacks) are not kept in JAX's compile "
+    "cache, so every start and resume compiles the prefill, training epoch and eval again "
+    "(about 5 min on a 2-core CPU for Cleanup)"
+  )
+
+
 def with_recorded_defaults(overrides: dict, env_config: Any) -> dict:
   """A new run's env overrides plus today's defaults of the settings every run records
   (`checkpoint.RECORDED_ENV_KEYS`: the primitive frame, the grasp range, the stiffness
@@ -132,6 +149,8 @@ def train_run(
     run_cfg = {**run_cfg, "env_overrides": checkpoint.recorded_env_overrides(run_cfg)}
   env = envs_mjx.make(run_cfg["task"], method=run_cfg["method"], **run_cfg["env_overrides"])
   _, sac = build_configs(run_cfg)
+  if note := uncached_compile_note(env.config):
+    print(note, flush=True)
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}

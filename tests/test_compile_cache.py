@@ -30,11 +30,17 @@ print(json.dumps({{"dir": jax.config.jax_compilation_cache_dir, "hits": s.cache_
 CLEAR = ("IMPJAX_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR", "XDG_CACHE_HOME")
 
 
-def _probe(env_updates: dict[str, str], pre: str = "") -> dict:
+# The same with a host callback in the program, as the "c" backend's physics has.
+CALLBACK_PROBE = PROBE.replace(
+  "f = jax.jit(lambda x: jnp.sin(x)", "f = jax.jit(lambda x: jax.pure_callback(np.sin, x, x)"
+).replace("import jax, jax.numpy as jnp", "import jax, jax.numpy as jnp, numpy as np")
+
+
+def _probe(env_updates: dict[str, str], pre: str = "", probe: str = PROBE) -> dict:
   env = {k: v for k, v in os.environ.items() if k not in CLEAR}
   env.update(env_updates)
   out = subprocess.run(
-    [sys.executable, "-c", PROBE.format(pre=pre)],
+    [sys.executable, "-c", probe.format(pre=pre)],
     env=env,
     capture_output=True,
     text=True,
@@ -82,3 +88,22 @@ def test_jax_imported_first_still_gets_the_cache(tmp_path):
   r = _probe({"IMPJAX_CACHE_DIR": str(tmp_path / "c")}, pre="import jax")
   assert r["dir"] == str(tmp_path / "c")
   assert r["writes"] >= 1
+
+
+def test_host_callback_programs_are_not_cached_as_the_c_backend_note_says(tmp_path):
+  # train_run prints uncached_compile_note for backend=c runs; drop the note when JAX starts
+  # caching programs with host callbacks and this fails.
+  from envs_mjx.base import TaskConfig
+  from impjax.train_run import uncached_compile_note
+
+  assert "pure_callback(np.sin" in CALLBACK_PROBE and "numpy as np" in CALLBACK_PROBE
+  env = {"IMPJAX_CACHE_DIR": str(tmp_path / "c")}
+  first = _probe(env, probe=CALLBACK_PROBE)
+  second = _probe(env, probe=CALLBACK_PROBE)
+  # The helper programs around it (ones, cos) are written and then read back; the program
+  # with the callback is compiled again, as in the first run.
+  assert first["writes"] == first["programs"] - 1, first
+  assert second["hits"] == first["writes"] and second["programs"] == first["programs"], second
+  assert second["writes"] == 0, second
+  assert uncached_compile_note(TaskConfig()) is None
+  assert "backend=c" in uncached_compile_note(TaskConfig(backend="c"))
