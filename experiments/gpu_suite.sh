@@ -69,7 +69,8 @@
 #                  replay, entropy phase 500k env steps), up to MAPLE's 30M env steps: the
 #                  128-env runs reached 330k in 1,300 s (session 10, 0 %), a few percent of
 #                  MAPLE's budget; here the env budget, not the update count, is the question.
-#                  The massive preset's learning is not measured on any task yet (issue 17).
+#                  The massive preset's learning is not measured on any task yet (issue 17),
+#                  so Lift IMP-HRL runs beside them as the control. Three processes.
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -155,7 +156,7 @@ long_status() {
   for f in $W/*.log; do echo "== $f"; tail -2 "$f" | cut -c1-220; done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
   # Wipe/Cleanup curves so far against the paper (a table, $W/curves/*.png; they come back).
-  runs=$(for d in $W/wipe-* $W/cleanup-*; do [ -f "$d/metrics.jsonl" ] && echo "$d"; done)
+  runs=$(for d in $W/wipe-* $W/cleanup-* $W/lift-*-massive; do [ -f "$d/metrics.jsonl" ] && echo "$d"; done)
   [ -n "$runs" ] && python3 -m experiments.task_curves $runs --out $W/curves 2>&1 | tail -n 12
   return 0
 }
@@ -209,6 +210,7 @@ case $PIECE in
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
     long_train cleanup imp-hrl -massive &
     long_train cleanup maple -massive &
+    long_train lift imp-hrl -massive &  # the control: Lift learns at 128 envs by ~76k env steps
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &
@@ -278,7 +280,7 @@ case $PIECE in
     for _ in $(seq "$(( ${WAIT:-540} / 10 ))"); do [ -f $W/ALL_DONE ] && break; sleep 10; done
     long_status
     if [ -f $W/ALL_DONE ]; then
-      for d in $W/wipe-* $W/cleanup-* $W/suite-gpu/*; do  # each run's latest params, a tarball each
+      for d in $W/wipe-* $W/cleanup-* $W/lift-*-massive $W/suite-gpu/*; do  # each run's latest params, a tarball each
         [ -d "$d/params" ] || continue
         s=$(ls "$d/params" | sort -n | tail -1)
         tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"
