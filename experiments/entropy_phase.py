@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     r = measure(task, args.num_envs, args.env_steps, args.seed, args.all_stages)
     rows.append(r)
     ran = r["env_steps_run"]
-    stages = r.get("stages") or {"first": r}
+    stages = r["stages"] if "stages" in r else {"first": r}  # a task without stages: none
     for name, st in stages.items():
       to = st["env_steps_to"]
       cells = [str(to[str(c)]) if to[str(c)] is not None else f">{ran}" for c in COUNTS]
