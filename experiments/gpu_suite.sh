@@ -152,11 +152,14 @@ long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run,
     experiments.wipe_leftovers $d --episodes 40 --json $d/leftovers.json >>$d.log 2>&1
   return 0
 }
+long_run_dirs() {  # the run folders long_train writes (Wipe, Cleanup, the massive Lift control)
+  for d in $W/wipe-* $W/cleanup-* $W/lift-*-massive; do [ -d "$d" ] && echo "$d"; done
+}
 long_status() {
   for f in $W/*.log; do echo "== $f"; tail -2 "$f" | cut -c1-220; done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
   # Wipe/Cleanup curves so far against the paper (a table, $W/curves/*.png; they come back).
-  runs=$(for d in $W/wipe-* $W/cleanup-* $W/lift-*-massive; do [ -f "$d/metrics.jsonl" ] && echo "$d"; done)
+  runs=$(for d in $(long_run_dirs); do [ -f "$d/metrics.jsonl" ] && echo "$d"; done)
   [ -n "$runs" ] && python3 -m experiments.task_curves $runs --out $W/curves 2>&1 | tail -n 12
   return 0
 }
@@ -280,7 +283,7 @@ case $PIECE in
     for _ in $(seq "$(( ${WAIT:-540} / 10 ))"); do [ -f $W/ALL_DONE ] && break; sleep 10; done
     long_status
     if [ -f $W/ALL_DONE ]; then
-      for d in $W/wipe-* $W/cleanup-* $W/lift-*-massive $W/suite-gpu/*; do  # each run's latest params, a tarball each
+      for d in $(long_run_dirs) $W/suite-gpu/*; do  # each run's latest params, a tarball each
         [ -d "$d/params" ] || continue
         s=$(ls "$d/params" | sort -n | tail -1)
         tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"
