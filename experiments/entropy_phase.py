@@ -90,24 +90,25 @@ def measure(
 
     return jax.lax.scan(body, rollout, jax.random.split(key, 50))
 
-  hits: dict[str, list[int]] = {}
-  transitions = []
+  hits: dict[str, list[int]] = {}  # per stage, one count per control step of the batch
+  control_steps, transitions = 0, 0
   t0 = time.time()
   key = jax.random.PRNGKey(seed + 1)
   # The first stage alone stops at its 50th transition; --all-stages runs the whole budget.
-  while len(transitions) * num_envs < env_steps:
+  while control_steps * num_envs < env_steps:
     key, k = jax.random.split(key)
     rollout, (h, m) = chunk(rollout, k)
     for n, v in h.items():
       hits.setdefault(n, []).extend(int(x) for x in np.asarray(v))
-    transitions.extend(int(x) for x in np.asarray(m))
+    control_steps += len(m)
+    transitions += int(np.sum(m))
     if not all_stages and sum(hits["first"]) >= COUNTS[-1]:
       break
   row = {
     "task": task,
     "num_envs": num_envs,
-    "env_steps_run": len(transitions) * num_envs,
-    "transitions": sum(transitions),
+    "env_steps_run": control_steps * num_envs,
+    "transitions": transitions,
     "seconds": time.time() - t0,
   }
   if not all_stages:
