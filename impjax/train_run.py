@@ -34,8 +34,8 @@ def uncached_compile_note(env_config: Any) -> str | None:
 
   JAX does not write a persistent-cache entry for a program with host callbacks
   (`jax._src.compiler._cache_write`), and the "c" backend's physics is host callbacks, so a run
-  on it compiles its rollout, epoch and eval programs again at every start and resume while the
-  start-up line still says "cache on".
+  on it compiles its init, prefill, epoch and eval programs again at every start and resume
+  while the start-up line still says "cache on".
   """
   if getattr(env_config, "backend", "mjx") != "c":
     return None
