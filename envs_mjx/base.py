@@ -146,6 +146,13 @@ class TaskConfig:
         "coupling_box_scale / coupling_box_decay shape the compliance bonus, which coupling_tax "
         "replaces: drop them or turn coupling_tax off"
       )
+    if self.coupling_tax and self.coupling_unscored_bonus:
+      # The tax already prices an unscored call as a placed one at a_pos = 1; the bonus would pay
+      # it the default's compliance bonus that the tax takes from placed calls.
+      raise ValueError(
+        "coupling_unscored_bonus scores unscored calls with the compliance bonus, which "
+        "coupling_tax removes: turn one of them off"
+      )
     # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
     k_max = self.controller.k_max
     if np.sqrt(k_max) * self.sim_dt > 0.5:
