@@ -54,9 +54,10 @@
 #                  178k, s1 at 76k instead of 66k). Six processes.
 #                  LONG_PIECE=wc-bg: long-bg's four Wipe/Cleanup runs alone (no Door pair), so
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
-#                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL at the defaults and with
-#                  stain_nearest_obs (session 21: the failures left are scattered leftovers),
-#                  and MAPLE. Three processes (stain_tau, measured on the CPU, did not help).
+#                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL and MAPLE, each at the defaults and
+#                  with stain_nearest_obs (session 21: the failures left are scattered
+#                  leftovers; session 25 on the CPU: MAPLE 94 % with it, 82 % without, at 266k
+#                  env steps; IMP-HRL's default coupling with it untrained). Four processes.
 #                  LONG_PIECE=ubonus-bg: `coupling_unscored_bonus` (unscored calls scored as
 #                  placed ones) on Wipe IMP-HRL beside today's default, and its Lift/Door
 #                  replicas beside today's (session 22: the default pays a scored call 4.5
@@ -208,6 +209,7 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
+    long_train wipe maple -nearest --env stain_nearest_obs=true &
     detached_done ;;
   cleanup-scale-bg)  # the detached job of LONG_PIECE=cleanup-scale-bg long-start
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
