@@ -28,6 +28,8 @@ import orbax.checkpoint as ocp
 from impjax.validation import frozen
 
 KEEP = 2
+# `impjax train --keep-params-every-steps`: params kept for good, beside the last KEEP of params/.
+SNAPSHOTS = "snapshots"
 
 
 def _steps(folder: str) -> list[int]:
@@ -255,6 +257,27 @@ def read_config(run_dir: str) -> dict:
   return config
 
 
+def snapshot_due(last_kept_env_steps: int | None, env_steps: int, every: int) -> bool:
+  """Whether the params saved at ``env_steps`` are the first past a multiple of ``every`` since
+  the last kept snapshot (at ``last_kept_env_steps``; None: none kept yet)."""
+  return env_steps // every > (last_kept_env_steps or 0) // every
+
+
+def epoch_kind(run_dir: str, epoch: int) -> str:
+  """The folder ('params' or 'snapshots') that holds the parameters of ``epoch``; a
+  FileNotFoundError that lists the epochs there are otherwise."""
+  kept = {kind: _steps(os.path.join(run_dir, kind)) for kind in ("params", SNAPSHOTS)}
+  for kind, steps in kept.items():
+    if epoch in steps:
+      return kind
+  there = sorted(set(kept["params"]) | set(kept[SNAPSHOTS]))
+  listed = ", ".join(map(str, there)) if there else "none"
+  raise FileNotFoundError(
+    f"{run_dir} has no parameters of epoch {epoch} (params/ and {SNAPSHOTS}/ hold: {listed}); "
+    "train with --keep-params-every-steps to keep more of them"
+  )
+
+
 def check_run(run_dir: str, kind: str = "params") -> tuple[dict, int]:
   """(config, latest ``kind`` step) of a run folder with saved parameters, checked before any
   env is built: a folder that is not a run, or a run without parameters, says so in one line."""
@@ -282,8 +305,9 @@ class RunParams(NamedTuple):
   config: dict
 
 
-def load_params(run_dir: str, kind: str = "params") -> RunParams:
-  """The env, networks and latest ``kind`` parameters ('params' or 'best') of a run folder."""
+def load_params(run_dir: str, kind: str = "params", epoch: int | None = None) -> RunParams:
+  """The env, networks and latest ``kind`` parameters ('params', 'best' or 'snapshots') of a
+  run folder; with ``epoch``, those of that epoch (`epoch_kind` says which folder has them)."""
   import envs_mjx
   from impjax.agents import train as sac_train
 
@@ -293,9 +317,11 @@ def load_params(run_dir: str, kind: str = "params") -> RunParams:
   networks = sac_train.make_networks(env, sac)
   like = sac_train.init_learner(networks, sac, jax.random.PRNGKey(0), None).agent_params()
   # A record saved by save_policy_params has no critics: its q and target_q come back None.
-  step, params = restore_latest(
-    run_dir, kind, like, on_skip=warn_skipped, optional=("q", "target_q")
-  )
+  optional = ("q", "target_q")
+  if epoch is None:
+    step, params = restore_latest(run_dir, kind, like, on_skip=warn_skipped, optional=optional)
+  else:
+    step, params = epoch, restore_tree(run_dir, kind, epoch, like, optional)
   return RunParams(env, networks, params, step, cfg)
 
 

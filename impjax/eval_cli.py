@@ -47,20 +47,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--best", action="store_true", help="the parameters of the run's best eval, not the latest"
   )
+  p.add_argument(
+    "--epoch",
+    type=int,
+    default=None,
+    help="the parameters saved at this epoch (in params/, or snapshots/ of a run trained with "
+    "--keep-params-every-steps), not the latest",
+  )
 
 
 def evaluate_run(
-  run_dir: str, episodes: int, seed: int = 12345, deterministic: bool = True, kind: str = "params"
+  run_dir: str,
+  episodes: int,
+  seed: int = 12345,
+  deterministic: bool = True,
+  kind: str = "params",
+  epoch: int | None = None,
 ):
   """Evaluates the run's latest parameters of ``kind`` ('params', or 'best': those of the best
-  eval so far); returns a dict of results (host floats/lists)."""
+  eval so far; with ``epoch``, those of that epoch in ``kind``); returns a dict of results
+  (host floats/lists)."""
   import jax
   import numpy as np
 
   from impjax import checkpoint, metrics
   from impjax.agents import acting
 
-  env, networks, params, step, _ = checkpoint.load_params(run_dir, kind)
+  env, networks, params, step, _ = checkpoint.load_params(run_dir, kind, epoch)
   evaluator = acting.make_evaluator(
     env,
     networks,
@@ -100,17 +113,20 @@ def run(args: argparse.Namespace) -> int:
 
   kind = "best" if args.best else "params"
   try:  # before any env is built or JAX starts
-    validation.check_args(args, {"episodes": validation.POSITIVE_INT, "seed": validation.SEED})
+    checks = {"episodes": validation.POSITIVE_INT, "seed": validation.SEED}
+    validation.check_args(args, {**checks, "epoch": validation.NON_NEGATIVE_INT}, ("epoch",))
+    if args.best and args.epoch is not None:
+      raise ValueError("--best and --epoch each pick the parameters: give one of them")
     checkpoint.check_run(args.run_dir, kind)
+    if args.epoch is not None:
+      kind = checkpoint.epoch_kind(args.run_dir, args.epoch)
     if args.out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
       raise ValueError(f"--out {args.out}: no folder {os.path.dirname(args.out)}")
   except (FileNotFoundError, ValueError) as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2
   try:
-    r = evaluate_run(
-      args.run_dir, args.episodes, args.seed, not args.stochastic, "best" if args.best else "params"
-    )
+    r = evaluate_run(args.run_dir, args.episodes, args.seed, not args.stochastic, kind, args.epoch)
   except (FileNotFoundError, ValueError) as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2

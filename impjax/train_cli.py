@@ -75,6 +75,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
   p.add_argument("--out", default=None, help="run folder (default runs/TASK-METHOD-sSEED)")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
+  p.add_argument(
+    "--keep-params-every-steps",
+    type=int,
+    default=None,
+    metavar="ENV_STEPS",
+    help="also keep the policy saved first past every multiple of ENV_STEPS in OUT/snapshots/ "
+    "(params/ keeps the last two): `impjax eval OUT --epoch E` evaluates any of them",
+  )
   p.add_argument("--beta", type=float, default=None, help="adaptive law beta override")
   p.add_argument("--gamma", type=float, default=None, help="adaptive law gamma override")
   p.add_argument(
@@ -171,6 +179,7 @@ RUN_CHECKS: dict[str, v.Kind] = {
   "stop_confirm_evals": v.NON_NEGATIVE_INT,
   # 0 is valid: stop after the first epoch (startup benchmarks use it).
   "time_limit": v.NON_NEGATIVE,
+  "keep_params_every_steps": v.POSITIVE_INT,
 }
 UNSET = (
   "env_steps",
@@ -180,6 +189,7 @@ UNSET = (
   "gamma",
   "stop_at_success",
   "time_limit",
+  "keep_params_every_steps",
 )
 
 
@@ -303,6 +313,7 @@ def run(args: argparse.Namespace) -> int:
       time_limit_s=args.time_limit,
       profile_dir=getattr(args, "profile", None),
       profile_trace_epochs=getattr(args, "profile_trace_epochs", 2),
+      keep_params_every_steps=getattr(args, "keep_params_every_steps", None),
     )
   except ValueError as e:
     return _error(str(e))

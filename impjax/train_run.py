@@ -125,10 +125,12 @@ def train_run(
   time_limit_s: float | None = None,
   profile_dir: str | None = None,
   profile_trace_epochs: int = 2,
+  keep_params_every_steps: int | None = None,
 ) -> int:
   """Trains the run ``run_cfg`` into ``out`` (``resume``: from its latest checkpoint); returns
   the verb's exit status (0 done, 1 stopped with the reason on stderr, 2 bad input, 130
-  interrupted)."""
+  interrupted). ``keep_params_every_steps``: also keep, in ``out/snapshots/``, the params saved
+  first past each multiple of that many env steps (params/ keeps only the last two)."""
   import jax
 
   import envs_mjx
@@ -175,7 +177,7 @@ def train_run(
   eval_fn = with_stop_confirmation(eval_fn, stop_at_success, stop_confirm_evals)
 
   total = run_cfg["env_steps"]
-  hooks = _RunHooks(out, total, progress, startup)
+  hooks = _RunHooks(out, total, progress, startup, keep_params_every_steps)
   try:
     _, params, metrics = sac_train.train(
       env,
@@ -218,10 +220,18 @@ class _RunHooks:
   resumes), the progress bar or log lines, start-up phases, params/best/state checkpoints and
   the restore that supersedes log records past the checkpoint."""
 
-  def __init__(self, out: str, total: int, progress: bool, startup: Any):
+  def __init__(
+    self,
+    out: str,
+    total: int,
+    progress: bool,
+    startup: Any,
+    keep_params_every_steps: int | None = None,
+  ):
     from tqdm import tqdm
 
     self.out, self.total, self.progress, self.startup = out, total, progress, startup
+    self.keep_params_every_steps = keep_params_every_steps
     # Wall-clock across resumes: `training/walltime` restarts with each process, so the log
     # also gets `training/walltime_total`, continued from the checkpointed epoch's record (set
     # when the checkpoint is restored: a damaged latest one falls back to the one before).
@@ -285,6 +295,13 @@ class _RunHooks:
     checkpoint.save_tree(self.out, "params", epoch, params)
     if self.best.take_improvement():
       checkpoint.save_tree(self.out, "best", epoch, params, keep=1)
+    every = self.keep_params_every_steps
+    if every is not None:
+      kept = checkpoint.latest_step(self.out, checkpoint.SNAPSHOTS)
+      # Epochs are of equal env steps, so the last kept epoch's env steps follow from this one's.
+      kept_steps = None if kept is None else kept * env_steps // max(epoch, 1)
+      if checkpoint.snapshot_due(kept_steps, env_steps, every):
+        checkpoint.save_tree(self.out, checkpoint.SNAPSHOTS, epoch, params, keep=sys.maxsize)
 
   def state_fn(self, epoch: int, env_steps: int, state) -> None:
     from impjax import checkpoint

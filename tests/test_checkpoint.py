@@ -149,3 +149,39 @@ def test_every_recorded_env_setting_has_a_default_and_a_legacy_value(task):
   assert set(legacy) == expected
   # What a record holds wins over the legacy value.
   assert checkpoint.recorded_env_overrides({"task": task, "env_overrides": recorded}) == recorded
+
+
+def test_snapshots_are_kept_first_past_each_multiple_across_a_resume(tmp_path):
+  """`--keep-params-every-steps 25000` with params saved every 20 epochs of 512 env steps:
+  the saves at 30,720, 51,200 and 81,920 env steps are the first past 25k, 50k, 75k, and a
+  resumed run (new hooks, same folder) goes on from the kept ones, not from zero."""
+  from impjax.train_run import _RunHooks
+
+  assert not checkpoint.snapshot_due(None, 20_480, 25_000)
+  assert checkpoint.snapshot_due(None, 25_000, 25_000)
+  assert not checkpoint.snapshot_due(30_720, 40_960, 25_000)
+  assert checkpoint.snapshot_due(30_720, 51_200, 25_000)
+  assert checkpoint.snapshot_due(30_720, 200_000, 25_000)  # several multiples in one save
+
+  out = str(tmp_path)
+  tree = {"w": np.ones((2,), np.float32)}
+  hooks = _RunHooks(out, 200_000, False, None, keep_params_every_steps=25_000)
+  for epoch in range(20, 120, 20):
+    hooks.params_fn(epoch, epoch * 512, {"w": tree["w"] * epoch})
+  hooks = _RunHooks(out, 200_000, False, None, keep_params_every_steps=25_000)
+  for epoch in range(120, 220, 20):
+    hooks.params_fn(epoch, epoch * 512, {"w": tree["w"] * epoch})
+  kept = sorted(int(p.name) for p in (tmp_path / checkpoint.SNAPSHOTS).iterdir())
+  # 60*512 = 30,720; 100*512 = 51,200; 160*512 = 81,920; 200*512 = 102,400.
+  assert kept == [60, 100, 160, 200]
+  assert sorted(int(p.name) for p in (tmp_path / "params").iterdir()) == [180, 200]
+  got = checkpoint.restore_tree(out, checkpoint.SNAPSHOTS, 100, tree)
+  np.testing.assert_array_equal(got["w"], [100.0, 100.0])
+  assert checkpoint.epoch_kind(out, 60) == checkpoint.SNAPSHOTS
+  assert checkpoint.epoch_kind(out, 180) == "params"
+  with pytest.raises(FileNotFoundError, match=r"epoch 70 \(params/ and snapshots/ hold: 60, 100"):
+    checkpoint.epoch_kind(out, 70)
+  # Without the option nothing goes to snapshots/.
+  plain = _RunHooks(str(tmp_path / "plain"), 200_000, False, None)
+  plain.params_fn(100, 51_200, tree)
+  assert not (tmp_path / "plain" / checkpoint.SNAPSHOTS).exists()

@@ -168,6 +168,25 @@ def test_eval_best_without_best_params_is_an_error(tmp_path):
   assert out.returncode == 2 and "best/ is empty" in out.stderr
 
 
+def test_eval_of_an_epoch_not_kept_lists_the_kept_ones(tmp_path):
+  import dataclasses
+
+  import numpy as np
+
+  from impjax import checkpoint
+  from impjax.agents import config
+
+  sac = dataclasses.asdict(config.fast())
+  checkpoint.write_config(
+    str(tmp_path), {"task": "lift", "method": "imp-hrl", "env_overrides": {}, "sac": sac}
+  )
+  checkpoint.save_tree(str(tmp_path), "params", 40, {"w": np.zeros(2, np.float32)})
+  checkpoint.save_tree(str(tmp_path), checkpoint.SNAPSHOTS, 20, {"w": np.zeros(2, np.float32)})
+  out = _impjax("eval", str(tmp_path), "--epoch", "30", timeout=600)
+  assert out.returncode == 2, out.stderr
+  assert "no parameters of epoch 30 (params/ and snapshots/ hold: 20, 40)" in out.stderr
+
+
 def test_resume_moves_records_after_the_checkpoint_aside(tmp_path):
   import json
 

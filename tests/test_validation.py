@@ -196,7 +196,11 @@ CASES = (
   + _flag_cases("bench", _verb_checks("impjax.bench"))
   + _kv_cases("bench", "--env", {k: ENV_CHECKS[k] for k in ("sim_dt", "inverse", "beta")})
   + _flag_cases("render", _verb_checks("impjax.render"))
-  + _flag_cases("eval", {"episodes": v.POSITIVE_INT, "seed": v.SEED}, prefix=("some_run",))
+  + _flag_cases(
+    "eval",
+    {"episodes": v.POSITIVE_INT, "seed": v.SEED, "epoch": v.NON_NEGATIVE_INT},
+    prefix=("some_run",),
+  )
   + _flag_cases(
     "fit-gains",
     {"control_dt": v.POSITIVE, "min_disp": v.POSITIVE, "smooth": v.POSITIVE_INT},
@@ -223,6 +227,7 @@ NAME_CASES = [
   ("render", ["--policy", "nowhere"], "no run folder nowhere"),
   ("render", ["--policy", "r", "--scripted"], "choose --policy or --scripted"),
   ("eval", ["nowhere"], "no run folder nowhere"),
+  ("eval", ["nowhere", "--best", "--epoch", "3"], "--best and --epoch each pick"),
   ("fit-gains", ["demo.npz", "--k-range", "5,1"], "expected LO < HI"),
 ]
 
