@@ -57,7 +57,8 @@
 #                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL and MAPLE, each at the defaults and
 #                  with stain_nearest_obs (session 21: the failures left are scattered
 #                  leftovers; session 25 on the CPU: MAPLE 94 % with it, 82 % without, at 266k
-#                  env steps; IMP-HRL's default coupling with it untrained). Four processes.
+#                  env steps; IMP-HRL's default coupling with it untrained), and IMP-HRL with
+#                  it and coupling_tax (session 26 on the CPU: 85 % at 604k). Five processes.
 #                  LONG_PIECE=ubonus-bg: `coupling_unscored_bonus` (unscored calls scored as
 #                  placed ones) on Wipe IMP-HRL beside today's default, and its Lift/Door
 #                  replicas beside today's (session 22: the default pays a scored call 4.5
@@ -210,6 +211,7 @@ case $PIECE in
     long_train wipe imp-hrl -nearest --env stain_nearest_obs=true &
     long_train wipe maple &
     long_train wipe maple -nearest --env stain_nearest_obs=true &
+    long_train wipe imp-hrl -tax-nearest --env stain_nearest_obs=true --env coupling_tax=true &
     detached_done ;;
   cleanup-scale-bg)  # the detached job of LONG_PIECE=cleanup-scale-bg long-start
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
