@@ -263,14 +263,20 @@ def snapshot_due(last_kept_env_steps: int | None, env_steps: int, every: int) ->
   return env_steps // every > (last_kept_env_steps or 0) // every
 
 
+def kept_epochs(run_dir: str) -> list[int]:
+  """Every epoch whose parameters the run folder holds (params/ and snapshots/)."""
+  return sorted(
+    {*_steps(os.path.join(run_dir, "params")), *_steps(os.path.join(run_dir, SNAPSHOTS))}
+  )
+
+
 def epoch_kind(run_dir: str, epoch: int) -> str:
   """The folder ('params' or 'snapshots') that holds the parameters of ``epoch``; a
   FileNotFoundError that lists the epochs there are otherwise."""
-  kept = {kind: _steps(os.path.join(run_dir, kind)) for kind in ("params", SNAPSHOTS)}
-  for kind, steps in kept.items():
-    if epoch in steps:
+  for kind in ("params", SNAPSHOTS):
+    if epoch in _steps(os.path.join(run_dir, kind)):
       return kind
-  there = sorted(set(kept["params"]) | set(kept[SNAPSHOTS]))
+  there = kept_epochs(run_dir)
   listed = ", ".join(map(str, there)) if there else "none"
   raise FileNotFoundError(
     f"{run_dir} has no parameters of epoch {epoch} (params/ and {SNAPSHOTS}/ hold: {listed}); "
