@@ -26,12 +26,15 @@ from impjax.reproduce import PAPER_SIM_SUCCESS
 from impjax.run_logging import curve_evals, read_metrics
 
 
-def env_steps_per_epoch(rows: list[dict]) -> float | None:
-  """Env steps an epoch, from the log's last row that has both counts (None if none has)."""
-  for r in reversed(rows):
-    if r.get("training/epoch") and "training/env_steps" in r:
-      return r["training/env_steps"] / r["training/epoch"]
-  return None
+def env_steps_of_epochs(run_dir: str) -> dict[int, int]:
+  """Each epoch's env steps: as the snapshots recorded them, else from the log's rows (an
+  epoch's env steps start after the prefill, so they are not epoch times a constant)."""
+  logged = {
+    int(r["training/epoch"]): int(r["training/env_steps"])
+    for r in read_metrics(run_dir)
+    if r.get("training/epoch") is not None and r.get("training/env_steps") is not None
+  }
+  return {**logged, **checkpoint.snapshot_env_steps(run_dir)}
 
 
 def sweep(
@@ -45,8 +48,10 @@ def sweep(
   """Evaluates the epochs not yet in ``out/snapshot_evals.json``, saving it after each."""
   if evaluate is None:
     from impjax.eval_cli import evaluate_run as evaluate
-  cfg, _ = checkpoint.check_run(run_dir)
+  cfg = checkpoint.read_config(run_dir)
   wanted = checkpoint.kept_epochs(run_dir) if epochs is None else sorted(epochs)
+  if not wanted:
+    raise FileNotFoundError(f"{run_dir} keeps no parameters (params/ and snapshots/ are empty)")
   for e in wanted:
     checkpoint.epoch_kind(run_dir, e)  # one line listing the kept epochs if one is missing
   path = os.path.join(out, "snapshot_evals.json")
@@ -57,13 +62,13 @@ def sweep(
       saved = json.load(f)
     if (saved.get("episodes"), saved.get("seed")) == (episodes, seed):
       record["evals"] = saved.get("evals", {})
-  per_epoch = env_steps_per_epoch(read_metrics(run_dir))
+  steps_of = env_steps_of_epochs(run_dir)
   for e in wanted:
     if str(e) in record["evals"]:
       continue
     r = evaluate(run_dir, episodes, seed, True, checkpoint.epoch_kind(run_dir, e), e)
     record["evals"][str(e)] = {
-      "env_steps": None if per_epoch is None else int(round(e * per_epoch)),
+      "env_steps": steps_of.get(e),
       **{k: r[k] for k in ("success_rate", "max_force_mean", "max_force_std", "compositionality")},
       "stages_failed": r.get("stages_failed", {}),
     }

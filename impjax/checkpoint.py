@@ -263,6 +263,34 @@ def snapshot_due(last_kept_env_steps: int | None, env_steps: int, every: int) ->
   return env_steps // every > (last_kept_env_steps or 0) // every
 
 
+SNAPSHOT_ENV_STEPS = "env_steps.json"  # beside the snapshots: {epoch: env steps}
+
+
+def snapshot_env_steps(run_dir: str) -> dict[int, int]:
+  """The env steps of each kept snapshot (epochs count from the prefill, so epoch times the
+  epoch's env steps is not the count)."""
+  path = os.path.join(run_dir, SNAPSHOTS, SNAPSHOT_ENV_STEPS)
+  if not os.path.exists(path):
+    return {}
+  with open(path) as f:
+    return {int(k): int(v) for k, v in json.load(f).items()}
+
+
+def save_snapshot(run_dir: str, epoch: int, env_steps: int, tree: Any, every: int) -> bool:
+  """Keeps ``tree`` in ``run_dir/snapshots/epoch`` if it is the first save past a multiple of
+  ``every`` env steps since the last one kept (`snapshot_due`); returns whether it did."""
+  kept = snapshot_env_steps(run_dir)
+  if not snapshot_due(kept[max(kept)] if kept else None, env_steps, every):
+    return False
+  save_tree(run_dir, SNAPSHOTS, epoch, tree, keep=sys.maxsize)
+  kept[epoch] = env_steps
+  path = os.path.join(run_dir, SNAPSHOTS, SNAPSHOT_ENV_STEPS)
+  with open(path + ".tmp", "w") as f:
+    json.dump({str(k): v for k, v in sorted(kept.items())}, f)
+  os.replace(path + ".tmp", path)
+  return True
+
+
 def kept_epochs(run_dir: str) -> list[int]:
   """Every epoch whose parameters the run folder holds (params/ and snapshots/)."""
   return sorted(

@@ -117,9 +117,9 @@ def run(args: argparse.Namespace) -> int:
     validation.check_args(args, {**checks, "epoch": validation.NON_NEGATIVE_INT}, ("epoch",))
     if args.best and args.epoch is not None:
       raise ValueError("--best and --epoch each pick the parameters: give one of them")
-    checkpoint.check_run(args.run_dir, kind)
-    if args.epoch is not None:
+    if args.epoch is not None and os.path.isdir(args.run_dir):
       kind = checkpoint.epoch_kind(args.run_dir, args.epoch)
+    checkpoint.check_run(args.run_dir, kind)
     if args.out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
       raise ValueError(f"--out {args.out}: no folder {os.path.dirname(args.out)}")
   except (FileNotFoundError, ValueError) as e:

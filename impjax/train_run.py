@@ -295,13 +295,8 @@ class _RunHooks:
     checkpoint.save_tree(self.out, "params", epoch, params)
     if self.best.take_improvement():
       checkpoint.save_tree(self.out, "best", epoch, params, keep=1)
-    every = self.keep_params_every_steps
-    if every is not None:
-      kept = checkpoint.latest_step(self.out, checkpoint.SNAPSHOTS)
-      # Epochs are of equal env steps, so the last kept epoch's env steps follow from this one's.
-      kept_steps = None if kept is None else kept * env_steps // max(epoch, 1)
-      if checkpoint.snapshot_due(kept_steps, env_steps, every):
-        checkpoint.save_tree(self.out, checkpoint.SNAPSHOTS, epoch, params, keep=sys.maxsize)
+    if self.keep_params_every_steps is not None:
+      checkpoint.save_snapshot(self.out, epoch, env_steps, params, self.keep_params_every_steps)
 
   def state_fn(self, epoch: int, env_steps: int, state) -> None:
     from impjax import checkpoint

@@ -185,6 +185,10 @@ def test_eval_of_an_epoch_not_kept_lists_the_kept_ones(tmp_path):
   out = _impjax("eval", str(tmp_path), "--epoch", "30", timeout=600)
   assert out.returncode == 2, out.stderr
   assert "no parameters of epoch 30 (params/ and snapshots/ hold: 20, 40)" in out.stderr
+  # A folder of snapshots alone (params/ empty) is a run to evaluate by epoch.
+  (tmp_path / "params" / "40").rename(tmp_path / "elsewhere")
+  out = _impjax("eval", str(tmp_path), "--epoch", "30", timeout=600)
+  assert out.returncode == 2 and "(params/ and snapshots/ hold: 20)" in out.stderr, out.stderr
 
 
 def test_resume_moves_records_after_the_checkpoint_aside(tmp_path):
