@@ -152,10 +152,10 @@ def test_every_recorded_env_setting_has_a_default_and_a_legacy_value(task):
 
 
 def test_snapshots_are_kept_first_past_each_multiple_across_a_resume(tmp_path):
-  """`--keep-params-every-steps 25000` with params saved every 20 epochs of 512 env steps:
-  the saves at 30,720, 51,200 and 81,920 env steps are the first past 25k, 50k, 75k, each
-  recorded with its env steps, and a resumed run (new hooks, same folder) goes on from the kept
-  ones, not from zero."""
+  """`--keep-params-every-steps 25000` with params saved every 20 epochs of 512 env steps after
+  a 4,096-step prefill: the saves at 34,816, 55,296 and 75,776 env steps are the first past 25k,
+  50k, 75k, each recorded with its env steps (not epoch x 512), and a resumed run (new hooks,
+  same folder) goes on from the kept ones, not from zero."""
   from impjax.train_run import _RunHooks
 
   assert not checkpoint.snapshot_due(None, 20_480, 25_000)
@@ -167,14 +167,15 @@ def test_snapshots_are_kept_first_past_each_multiple_across_a_resume(tmp_path):
   out = str(tmp_path)
   tree = {"w": np.ones((2,), np.float32)}
   hooks = _RunHooks(out, 200_000, False, None, keep_params_every_steps=25_000)
+  steps = lambda epoch: 4096 + 512 * epoch  # noqa: E731  (a prefill, then 512 an epoch)
   for epoch in range(20, 120, 20):
-    hooks.params_fn(epoch, epoch * 512, {"w": tree["w"] * epoch})
+    hooks.params_fn(epoch, steps(epoch), {"w": tree["w"] * epoch})
   hooks = _RunHooks(out, 200_000, False, None, keep_params_every_steps=25_000)
   for epoch in range(120, 220, 20):
-    hooks.params_fn(epoch, epoch * 512, {"w": tree["w"] * epoch})
-  # 60*512 = 30,720; 100*512 = 51,200; 160*512 = 81,920; 200*512 = 102,400.
-  assert checkpoint.kept_epochs(out) == [60, 100, 160, 180, 200]  # with params/' last two
-  assert checkpoint.snapshot_env_steps(out) == {60: 30720, 100: 51200, 160: 81920, 200: 102400}
+    hooks.params_fn(epoch, steps(epoch), {"w": tree["w"] * epoch})
+  # Saves at 14,336, 24,576, 34,816 (first past 25k), ..., 55,296 (50k), 75,776 (75k), 106,496.
+  assert checkpoint.kept_epochs(out) == [60, 100, 140, 180, 200]  # with params/' last two
+  assert checkpoint.snapshot_env_steps(out) == {60: 34816, 100: 55296, 140: 75776, 200: 106496}
   assert sorted(int(p.name) for p in (tmp_path / "params").iterdir()) == [180, 200]
   got = checkpoint.restore_tree(out, checkpoint.SNAPSHOTS, 100, tree)
   np.testing.assert_array_equal(got["w"], [100.0, 100.0])
