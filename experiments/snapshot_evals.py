@@ -52,8 +52,8 @@ def sweep(
   wanted = checkpoint.kept_epochs(run_dir) if epochs is None else sorted(epochs)
   if not wanted:
     raise FileNotFoundError(f"{run_dir} keeps no parameters (params/ and snapshots/ are empty)")
-  for e in wanted:
-    checkpoint.epoch_kind(run_dir, e)  # one line listing the kept epochs if one is missing
+  # Each epoch's folder; a missing epoch is one line listing the kept ones, before any eval.
+  kinds = {e: checkpoint.epoch_kind(run_dir, e) for e in wanted}
   path = os.path.join(out, "snapshot_evals.json")
   os.makedirs(out, exist_ok=True)
   record: dict[str, Any] = {"run_dir": run_dir, "episodes": episodes, "seed": seed, "evals": {}}
@@ -63,18 +63,16 @@ def sweep(
     if (saved.get("episodes"), saved.get("seed")) == (episodes, seed):
       record["evals"] = saved.get("evals", {})
   steps_of = env_steps_of_epochs(run_dir)
-  for e in wanted:
+  for e, kind in kinds.items():
     if str(e) in record["evals"]:
       continue
-    r = evaluate(run_dir, episodes, seed, True, checkpoint.epoch_kind(run_dir, e), e)
+    r = evaluate(run_dir, episodes, seed, True, kind, e)
     record["evals"][str(e)] = {
       "env_steps": steps_of.get(e),
       **{k: r[k] for k in ("success_rate", "max_force_mean", "max_force_std", "compositionality")},
       "stages_failed": r.get("stages_failed", {}),
     }
-    with open(path + ".tmp", "w") as f:
-      json.dump(record, f, indent=1)
-    os.replace(path + ".tmp", path)
+    checkpoint.write_json(path, record, indent=1)
     print(row(e, record["evals"][str(e)]), flush=True)
   record.update(task=cfg["task"], method=cfg["method"])
   return record

@@ -233,13 +233,17 @@ def _fill_empty(tree: Any) -> Any:
   return jax.tree.map(lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree)
 
 
+def write_json(path: str, obj: Any, **dump_kwargs: Any) -> None:
+  """``json.dump(obj)`` into ``path``, written beside and then renamed: a kill mid-write leaves
+  the old file, never half of one."""
+  with open(path + ".tmp", "w") as f:
+    json.dump(obj, f, **dump_kwargs)
+  os.replace(path + ".tmp", path)
+
+
 def write_config(run_dir: str, config: dict) -> None:
   os.makedirs(run_dir, exist_ok=True)
-  path = os.path.join(run_dir, "config.json")
-  # Written beside, then renamed: a kill mid-write leaves the old config, never half of one.
-  with open(path + ".tmp", "w") as f:
-    json.dump(config, f, indent=2, default=str)
-  os.replace(path + ".tmp", path)
+  write_json(os.path.join(run_dir, "config.json"), config, indent=2, default=str)
 
 
 def read_config(run_dir: str) -> dict:
@@ -285,9 +289,7 @@ def save_snapshot(run_dir: str, epoch: int, env_steps: int, tree: Any, every: in
   save_tree(run_dir, SNAPSHOTS, epoch, tree, keep=sys.maxsize)
   kept[epoch] = env_steps
   path = os.path.join(run_dir, SNAPSHOTS, SNAPSHOT_ENV_STEPS)
-  with open(path + ".tmp", "w") as f:
-    json.dump({str(k): v for k, v in sorted(kept.items())}, f)
-  os.replace(path + ".tmp", path)
+  write_json(path, {str(k): v for k, v in sorted(kept.items())})
   return True
 
 
