@@ -56,9 +56,10 @@
 #                  each gets a larger share of the GPU (session 18: today's coupling default).
 #                  LONG_PIECE=wipe-tau-bg: Wipe IMP-HRL and MAPLE, each at the defaults and
 #                  with stain_nearest_obs (session 21: the failures left are scattered
-#                  leftovers; session 25 on the CPU: MAPLE 94 % with it, 82 % without, at 266k
+#                  leftovers; session 25 on the CPU: MAPLE 94 % with it, 82 % without, at 270k
 #                  env steps; IMP-HRL's default coupling with it untrained), and IMP-HRL with
-#                  it and coupling_tax (session 26 on the CPU: 85 % at 604k). Five processes.
+#                  it and coupling_tax (session 26 on the CPU: 86.7 % on 300 episodes at 1M).
+#                  Five processes.
 #                  LONG_PIECE=ubonus-bg: `coupling_unscored_bonus` (unscored calls scored as
 #                  placed ones) on Wipe IMP-HRL beside today's default, and its Lift/Door
 #                  replicas beside today's (session 22: the default pays a scored call 4.5

@@ -113,8 +113,12 @@ def run(args: argparse.Namespace) -> int:
 
   kind = "best" if args.best else "params"
   try:  # before any env is built or JAX starts
-    checks = {"episodes": validation.POSITIVE_INT, "seed": validation.SEED}
-    validation.check_args(args, {**checks, "epoch": validation.NON_NEGATIVE_INT}, ("epoch",))
+    checks = {
+      "episodes": validation.POSITIVE_INT,
+      "seed": validation.SEED,
+      "epoch": validation.NON_NEGATIVE_INT,
+    }
+    validation.check_args(args, checks, skip_none=("epoch",))
     if args.best and args.epoch is not None:
       raise ValueError("--best and --epoch each pick the parameters: give one of them")
     if args.epoch is not None and os.path.isdir(args.run_dir):
