@@ -13,6 +13,8 @@ import json
 import math
 import os
 import sys
+import time
+from collections.abc import Callable
 
 
 def format_sequence(names: list[str]) -> str:
@@ -63,16 +65,20 @@ def evaluate_run(
   deterministic: bool = True,
   kind: str = "params",
   epoch: int | None = None,
+  log: Callable[[str], None] | None = None,
 ):
   """Evaluates the run's latest parameters of ``kind`` ('params', or 'best': those of the best
   eval so far; with ``epoch``, those of that epoch in ``kind``); returns a dict of results
-  (host floats/lists)."""
+  (host floats/lists). ``log`` receives a line as each phase starts (loading, compiling,
+  running), so a CPU eval of minutes is not silent."""
   import jax
   import numpy as np
 
-  from impjax import checkpoint, metrics
+  from impjax import _compile_cache, checkpoint, metrics
   from impjax.agents import acting
 
+  log = log or (lambda line: None)
+  log(f"loading {run_dir} ({kind}/)")
   env, networks, params, step, _ = checkpoint.load_params(run_dir, kind, epoch)
   evaluator = acting.make_evaluator(
     env,
@@ -81,7 +87,14 @@ def evaluate_run(
     num_control_steps=env.episode_control_steps,
     deterministic=deterministic,
   )
-  out = jax.device_get(evaluator(params.policy, jax.random.PRNGKey(seed)))
+  cache = "cache on" if _compile_cache.active_cache_dir() else "cache off"
+  size = f"{episodes} episodes x {env.episode_control_steps} control steps"
+  log(f"compiling the evaluator: params of epoch {step}, {size} ({cache})")
+  key = jax.random.PRNGKey(seed)
+  before = _compile_cache.compile_stats()
+  compiled = evaluator.lower(params.policy, key).compile()
+  log(f"running the episodes ({_compile_cache.compile_stats().since(before).summary()})")
+  out = jax.device_get(compiled(params.policy, key))
   success = np.asarray(out["success"]) > 0.5
   forces = metrics.max_force_stats(out["max_contact_force"], success)
   seqs = metrics.success_sketches(out["primitive_sequence"], success, out["calls_to_success"])
@@ -129,11 +142,19 @@ def run(args: argparse.Namespace) -> int:
   except (FileNotFoundError, ValueError) as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2
+  t0 = time.time()
+
+  def log(line: str) -> None:  # stderr, as train's phase lines: stdout stays the results
+    print(f"[{time.time() - t0:7.1f}s] {line}", file=sys.stderr, flush=True)
+
   try:
-    r = evaluate_run(args.run_dir, args.episodes, args.seed, not args.stochastic, kind, args.epoch)
+    r = evaluate_run(
+      args.run_dir, args.episodes, args.seed, not args.stochastic, kind, args.epoch, log=log
+    )
   except (FileNotFoundError, ValueError) as e:
     print(f"impjax eval: error: {e}", file=sys.stderr)
     return 2
+  log("done")
   print(f"run {r['run_dir']} (params of epoch {r['params_epoch']}), {r['episodes']} episodes")
   print(f"  success rate        {100 * r['success_rate']:.1f} %")
   if math.isfinite(r["max_force_mean"]):
