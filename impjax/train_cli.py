@@ -29,6 +29,9 @@ DEFAULTS = dict(
   num_envs=32,
   env_steps=200_000,
   stop_at_success=0.9,
+  # Fresh evals that must confirm a curve eval at the target before the run stops (the suite's
+  # 3 x 32): the first 32-episode eval to read >= 90 % is often a lucky draw.
+  stop_confirm_evals=3,
 )
 
 
@@ -149,11 +152,12 @@ def add_stop_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument(
     "--stop-confirm-evals",
     type=int,
-    default=0,
+    default=DEFAULTS["stop_confirm_evals"],
     metavar="N",
     help="when a curve eval reaches --stop-at-success, run N more evals of --eval-envs fresh "
-    "episodes each and stop only if their pooled success reaches it too (default 0: the curve "
-    "eval decides; a few dozen episodes are often a lucky draw)",
+    "episodes each and stop only if their pooled success reaches it too (default "
+    f"{DEFAULTS['stop_confirm_evals']}; 0: the curve eval decides, and a few dozen episodes are "
+    "often a lucky draw)",
   )
   p.add_argument(
     "--no-stop-at-success",

@@ -372,7 +372,7 @@ def _report_done(
   time_limit_s: float | None,
 ) -> int:
   """The run's last lines: why it stopped early (if it did), steps, time, final success."""
-  from impjax.metrics import reaches_target
+  from impjax.metrics import CONFIRM_KEY, reaches_target
 
   success = metrics.get("eval/episode_success", math.nan)
   if metrics.get("training/stopped_early"):
@@ -382,8 +382,12 @@ def _report_done(
       else f"time limit {time_limit_s} s"
     )
     print(f"stopped early: {why}")
+  final = f"final eval success {success:.2f}"
+  if CONFIRM_KEY in metrics:  # fresh episodes, not selected for reaching the target
+    rounds = metrics["eval/confirm_rounds"]
+    final += f" ({rounds:.0f} fresh evals of the same params: {metrics[CONFIRM_KEY]:.2f})"
   print(
     f"done: {metrics.get('training/env_steps', total)} env steps in "
-    f"{time.time() - t_start:.0f} s; final eval success {success:.2f}; run folder {out}"
+    f"{time.time() - t_start:.0f} s; {final}; run folder {out}"
   )
   return 0

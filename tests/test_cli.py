@@ -206,3 +206,25 @@ def test_resume_moves_records_after_the_checkpoint_aside(tmp_path):
   assert aside == rows[3:]
   assert run_logging.supersede_rows(str(tmp_path), 3) == rows[:3]  # nothing more to move
   assert len((tmp_path / "metrics.superseded.jsonl").read_text().splitlines()) == 2
+
+
+def test_train_confirms_a_stop_on_fresh_evals_by_default_and_says_so(capsys):
+  """The default stop needs 3 fresh evals to agree with the curve eval that reached the target
+  (the suite's rule), and the last line gives their success beside the selected curve eval's."""
+  import argparse
+
+  from impjax import train_cli, train_run
+
+  p = argparse.ArgumentParser()
+  train_cli.add_stop_arguments(p)
+  assert p.parse_args([]).stop_confirm_evals == 3
+  assert p.parse_args(["--stop-confirm-evals", "0"]).stop_confirm_evals == 0
+  stopped = {"training/env_steps": 34816, "training/stopped_early": 1.0}
+  stopped |= {"eval/episode_success": 1.0, "eval/confirm_success": 0.9583, "eval/confirm_rounds": 3}
+  train_run._report_done(stopped, 200_000, "runs/x", 0.0, 0.9, None)
+  out = capsys.readouterr().out
+  assert "stopped early: eval success reached 0.9" in out
+  assert "final eval success 1.00 (3 fresh evals of the same params: 0.96)" in out
+  train_run._report_done({"eval/episode_success": 0.5}, 200_000, "runs/x", 0.0, 0.9, None)
+  out = capsys.readouterr().out
+  assert "final eval success 0.50; run folder runs/x" in out and "fresh" not in out
