@@ -138,8 +138,8 @@ def add_stop_arguments(p: argparse.ArgumentParser) -> None:
     type=float,
     default=DEFAULTS["stop_at_success"],
     metavar="FRACTION",
-    help="stop once an eval's success rate reaches FRACTION "
-    f"(default {DEFAULTS['stop_at_success']})",
+    help="stop once an eval's success rate reaches FRACTION and --stop-confirm-evals fresh "
+    f"evals agree (default {DEFAULTS['stop_at_success']})",
   )
   p.add_argument(
     "--stop-patience",
