@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import os
 import sys
@@ -182,7 +181,6 @@ def run(args: argparse.Namespace) -> int:
   for s in r["sample_failed_sequences"]:
     print("   ", format_sequence(s) or "(no call finished)")
   path = args.out or os.path.join(args.run_dir, "eval.json")
-  with open(path, "w") as f:
-    json.dump(r, f, indent=2)
+  checkpoint.write_json(path, r, indent=2)
   print(f"wrote {path}")
   return 0

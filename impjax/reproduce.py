@@ -799,10 +799,9 @@ def result_path(out: str, task: str, method: str) -> str:
 def save_result(out: str, result: dict[str, Any]) -> str:
   path = result_path(out, result["task"], result["method"])
   os.makedirs(os.path.dirname(path), exist_ok=True)
-  tmp = path + ".tmp"
-  with open(tmp, "w") as f:
-    json.dump(result, f, allow_nan=True)
-  os.replace(tmp, path)  # a crash never leaves half a result behind
+  from impjax import checkpoint  # here, not at the top: JAX stays out of the CLI's start-up
+
+  checkpoint.write_json(path, result, allow_nan=True)  # a crash never leaves half a result
   return path
 
 

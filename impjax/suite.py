@@ -223,8 +223,7 @@ def train_and_evaluate(run: SuiteRun, run_dir: str, *, progress: bool = True) ->
       success=run.stop_at_success, patience=run.stop_patience, confirm_evals=run.stop_confirm_evals
     ),
   )
-  with open(os.path.join(run_dir, "eval.json"), "w") as f:
-    json.dump(result, f, indent=2)
+  checkpoint.write_json(os.path.join(run_dir, "eval.json"), result, indent=2)
   return result
 
 
