@@ -264,6 +264,8 @@ class _RunHooks:
     tqdm.write(startup.describe(), file=sys.stdout)
 
   def progress_fn(self, env_steps: int, metrics: dict) -> None:
+    from tqdm import tqdm
+
     if "eval/episode_success" in metrics:
       self.best.update(metrics["eval/episode_success"])
     metrics = {
@@ -282,6 +284,9 @@ class _RunHooks:
     if "eval" in self.last:
       post["eval_success"] = f"{self.last['eval']:.2f}"
     self.bar.set_postfix(post)
+    line = eval_line(env_steps, metrics)
+    if line is not None:  # above the bar: what the eval reached, while success is still 0
+      tqdm.write(f"[{time.time() - self.t_start:7.1f}s] {line}", file=sys.stdout)
     if not self.progress:
       print(
         f"[{time.time() - self.t_start:7.1f}s] steps {env_steps}/{self.total} "
@@ -361,6 +366,23 @@ class _RunHooks:
       print(f"\ninterrupted; continue with: impjax train --out {out} --resume", file=sys.stderr)
       return 130
     raise e
+
+
+def eval_line(env_steps: int, metrics: dict) -> str | None:
+  """One line for a curve eval: its success, the confirming evals' and the fraction of episodes
+  that reached each task stage (Wipe half wiped, Cleanup can grasped, ...), which move long
+  before success does; None for an epoch without an eval."""
+  from impjax.metrics import CONFIRM_KEY
+
+  if "eval/episode_success" not in metrics:
+    return None
+  line = f"eval at {env_steps} env steps: success {metrics['eval/episode_success']:.2f}"
+  if CONFIRM_KEY in metrics:
+    line += f" ({metrics['eval/confirm_rounds']:.0f} fresh evals: {metrics[CONFIRM_KEY]:.2f})"
+  stages = {k.removeprefix("eval/stage/"): v for k, v in metrics.items() if "eval/stage/" in k}
+  if stages:
+    line += "; stages " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in stages.items())
+  return line
 
 
 def _report_done(

@@ -228,3 +228,19 @@ def test_train_confirms_a_stop_on_fresh_evals_by_default_and_says_so(capsys):
   train_run._report_done({"eval/episode_success": 0.5}, 200_000, "runs/x", 0.0, 0.9, None)
   out = capsys.readouterr().out
   assert "final eval success 0.50; run folder runs/x" in out and "fresh" not in out
+
+
+def test_eval_line_gives_success_confirmation_and_stages_of_a_curve_eval():
+  from impjax import train_run
+
+  assert train_run.eval_line(512, {"training/sps": 80.0}) is None  # an epoch without an eval
+  wipe = {"eval/episode_success": 0.0, "eval/stage/table_contact": 1.0}
+  wipe |= {"eval/stage/wiped_half": 0.85, "eval/stage/wiped_90pct": 0.4}
+  assert train_run.eval_line(300_000, wipe) == (
+    "eval at 300000 env steps: success 0.00; stages table_contact 100 %, wiped_half 85 %, "
+    "wiped_90pct 40 %"
+  )
+  door = {"eval/episode_success": 1.0, "eval/confirm_success": 0.98, "eval/confirm_rounds": 3}
+  assert train_run.eval_line(34816, door) == (
+    "eval at 34816 env steps: success 1.00 (3 fresh evals: 0.98)"
+  )
