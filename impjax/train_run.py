@@ -379,9 +379,10 @@ def eval_line(env_steps: int, metrics: dict) -> str | None:
   line = f"eval at {env_steps} env steps: success {metrics['eval/episode_success']:.2f}"
   if CONFIRM_KEY in metrics:
     line += f" ({metrics['eval/confirm_rounds']:.0f} fresh evals: {metrics[CONFIRM_KEY]:.2f})"
-  stages = {k.removeprefix("eval/stage/"): v for k, v in metrics.items() if "eval/stage/" in k}
-  if stages:
-    line += "; stages " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in stages.items())
+  stages = [(k.removeprefix("eval/stage/"), v) for k, v in metrics.items() if "eval/stage/" in k]
+  if stages:  # most reached first: a task's order (the metrics come sorted by name)
+    stages.sort(key=lambda kv: -kv[1])
+    line += "; stages " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in stages)
   return line
 
 

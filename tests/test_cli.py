@@ -234,8 +234,8 @@ def test_eval_line_gives_success_confirmation_and_stages_of_a_curve_eval():
   from impjax import train_run
 
   assert train_run.eval_line(512, {"training/sps": 80.0}) is None  # an epoch without an eval
-  wipe = {"eval/episode_success": 0.0, "eval/stage/table_contact": 1.0}
-  wipe |= {"eval/stage/wiped_half": 0.85, "eval/stage/wiped_90pct": 0.4}
+  wipe = {"eval/episode_success": 0.0, "eval/stage/table_contact": 1.0}  # sorted by name, as
+  wipe |= {"eval/stage/wiped_90pct": 0.4, "eval/stage/wiped_half": 0.85}  # a run logs them
   assert train_run.eval_line(300_000, wipe) == (
     "eval at 300000 env steps: success 0.00; stages table_contact 100 %, wiped_half 85 %, "
     "wiped_90pct 40 %"
