@@ -166,11 +166,12 @@ def run(args: argparse.Namespace) -> int:
     k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
     print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
   print(f"  mean return         {r['mean_episode_return']:.2f}")
-  if r["stages"]:
-    reached = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["stages"].items())
+  if r["stages"]:  # most reached first, as train's eval lines (they come sorted by name)
+    names = sorted(r["stages"], key=lambda k: -r["stages"][k])
+    reached = ", ".join(f"{k} {100 * r['stages'][k]:.0f} %" for k in names)
     print(f"  stages reached      {reached}")
     if math.isfinite(next(iter(r["stages_failed"].values()))):
-      failed = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["stages_failed"].items())
+      failed = ", ".join(f"{k} {100 * r['stages_failed'][k]:.0f} %" for k in names)
       print(f"    of failed ones    {failed}")
   if r["sample_sequences"]:
     print("  sample primitive sequences:")
