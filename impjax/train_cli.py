@@ -27,12 +27,24 @@ DEFAULTS = dict(
   method="imp-hrl",
   preset="auto",
   num_envs=32,
-  env_steps=200_000,
   stop_at_success=0.9,
   # Fresh evals that must confirm a curve eval at the target before the run stops (the suite's
   # 3 x 32): the first 32-episode eval to read >= 90 % is often a lucky draw.
   stop_confirm_evals=3,
 )
+
+
+# A new run's budget when --env-steps is not given: room past where each task was measured to
+# learn on the CPU (docs/results.md; the stop rule ends a run sooner). Door's seeds reached 90 % at
+# 25-55k env steps, Lift's at 66-178k; Wipe's default IMP-HRL seed 0 stopped at 834k (MAPLE 270k).
+# Cleanup has not been learnt in any budget measured; 1M is a budget, not a promise.
+TASK_ENV_STEPS = {"door": 200_000, "lift": 400_000, "wipe": 1_000_000, "cleanup": 1_000_000}
+DEFAULT_ENV_STEPS = 200_000  # a task not in the table (the toy env of the tests)
+
+
+def env_steps_budget(task: str, given: int | None) -> int:
+  """--env-steps if given, else the task's budget (`TASK_ENV_STEPS`)."""
+  return given if given is not None else TASK_ENV_STEPS.get(task, DEFAULT_ENV_STEPS)
 
 
 # The options that define a run as config.json fields of the same name (a resumed run keeps
@@ -59,8 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     "--env-steps",
     type=int,
     default=None,
-    help=f"low-level control steps over all envs, prefill included (default "
-    f"{DEFAULTS['env_steps']}; with --resume: extend the run to this many)",
+    help="low-level control steps over all envs, prefill included (default: the task's, "
+    + ", ".join(f"{t} {n:,}" for t, n in TASK_ENV_STEPS.items())
+    + "; with --resume: extend the run to this many)",
   )
   p.add_argument(
     "--eval-every",
@@ -283,7 +296,7 @@ def run(args: argparse.Namespace) -> int:
         preset=args.preset,
         num_envs=args.num_envs,
         seed=args.seed,
-        env_steps=DEFAULTS["env_steps"] if args.env_steps is None else args.env_steps,
+        env_steps=env_steps_budget(args.task, args.env_steps),
         eval_every=args.eval_every,
         eval_every_steps=args.eval_every_steps,
         eval_envs=args.eval_envs,

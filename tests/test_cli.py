@@ -244,3 +244,30 @@ def test_eval_line_gives_success_confirmation_and_stages_of_a_curve_eval():
   assert train_run.eval_line(34816, door) == (
     "eval at 34816 env steps: success 1.00 (3 fresh evals: 0.98)"
   )
+
+
+def test_a_new_runs_default_budget_leaves_room_past_where_its_task_learnt():
+  """Without --env-steps a run gets its task's budget: twice the env steps to 90 % of every
+  committed CPU-suite record of the task at least (Door 25-45k, Lift 66-178k), and for Wipe the
+  env steps at which the default IMP-HRL seed 0 stopped (a 200k budget ended every Wipe run
+  before it learnt). A given --env-steps wins."""
+  import glob
+  import json
+  import os
+
+  from impjax import train_cli
+
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  records = glob.glob(os.path.join(root, "docs", "data", "learning-suite-tf", "*", "eval.json"))
+  if not records:
+    pytest.skip("the learning-suite records are not in this checkout")
+  for path in records:
+    with open(path) as f:
+      rec = json.load(f)
+    assert train_cli.env_steps_budget(rec["task"], None) >= 2 * rec["env_steps_to_90"], path
+  wipe = os.path.join(root, "docs", "data", "cpu-2026-12-20", "wipe-long", "wipe-imp-hrl-s0")
+  with open(os.path.join(wipe, "metrics.jsonl")) as f:
+    stopped_at = max(json.loads(line)["env_steps"] for line in f)
+  assert train_cli.env_steps_budget("wipe", None) >= stopped_at == 833_536
+  assert train_cli.env_steps_budget("wipe", 5_000) == 5_000
+  assert train_cli.env_steps_budget("toy", None) == train_cli.DEFAULT_ENV_STEPS
