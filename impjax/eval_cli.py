@@ -121,7 +121,7 @@ def evaluate_run(
 
 
 def run(args: argparse.Namespace) -> int:
-  from impjax import checkpoint, validation
+  from impjax import checkpoint, metrics, validation
 
   kind = "best" if args.best else "params"
   try:  # before any env is built or JAX starts
@@ -166,8 +166,8 @@ def run(args: argparse.Namespace) -> int:
     k = ", ".join(f"{v:.0f}" for v in r["mean_stiffness"])
     print(f"  mean stiffness      [{k}] (Kx, Ky, Kz, Kpsi; 1/s^2)")
   print(f"  mean return         {r['mean_episode_return']:.2f}")
-  if r["stages"]:  # most reached first, as train's eval lines (they come sorted by name)
-    names = sorted(r["stages"], key=lambda k: -r["stages"][k])
+  if r["stages"]:
+    names = metrics.most_reached_first(r["stages"])
     reached = ", ".join(f"{k} {100 * r['stages'][k]:.0f} %" for k in names)
     print(f"  stages reached      {reached}")
     if math.isfinite(next(iter(r["stages_failed"].values()))):

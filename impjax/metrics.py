@@ -161,6 +161,12 @@ def reaches_target(value: float, target: float) -> bool:
   return bool(np.isfinite(value) and value >= target - 1e-9)
 
 
+def most_reached_first(stages: Mapping[str, float]) -> list[str]:
+  """Stage names by the fraction of episodes that reached them, highest first: a task's order
+  (logged and evaluated stages come sorted by name, wiped_90pct before wiped_half)."""
+  return sorted(stages, key=lambda name: -stages[name])
+
+
 CONFIRM_KEY = "eval/confirm_success"
 # Confirmation evals draw their episodes from epoch keys far above any real epoch's, so they
 # never repeat a curve eval's episodes.

@@ -372,17 +372,18 @@ def eval_line(env_steps: int, metrics: dict) -> str | None:
   """One line for a curve eval: its success, the confirming evals' and the fraction of episodes
   that reached each task stage (Wipe half wiped, Cleanup can grasped, ...), which move long
   before success does; None for an epoch without an eval."""
-  from impjax.metrics import CONFIRM_KEY
+  from impjax.metrics import CONFIRM_KEY, most_reached_first
 
   if "eval/episode_success" not in metrics:
     return None
   line = f"eval at {env_steps} env steps: success {metrics['eval/episode_success']:.2f}"
   if CONFIRM_KEY in metrics:
     line += f" ({metrics['eval/confirm_rounds']:.0f} fresh evals: {metrics[CONFIRM_KEY]:.2f})"
-  stages = [(k.removeprefix("eval/stage/"), v) for k, v in metrics.items() if "eval/stage/" in k]
-  if stages:  # most reached first: a task's order (the metrics come sorted by name)
-    stages.sort(key=lambda kv: -kv[1])
-    line += "; stages " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in stages)
+  stages = {k.removeprefix("eval/stage/"): v for k, v in metrics.items() if "eval/stage/" in k}
+  if stages:
+    line += "; stages " + ", ".join(
+      f"{k} {100 * stages[k]:.0f} %" for k in most_reached_first(stages)
+    )
   return line
 
 
