@@ -74,6 +74,13 @@
 #                  MAPLE's budget; here the env budget, not the update count, is the question.
 #                  The massive preset's learning is not measured on any task yet (issue 17),
 #                  so Lift IMP-HRL runs beside them as the control. Three processes.
+#                  LONG_PIECE=cleanup-explore-bg: cleanup-scale-bg's settings with more
+#                  exploration after the entropy phase (session 28: at 2M env steps both
+#                  methods push the jello box and never grasp the can; the policies give grasp
+#                  p < 0.001 and the critics rank a scripted can grasp 70 below their own
+#                  choice though it pays more: no grasped states in the replay). IMP-HRL and
+#                  MAPLE with the discrete entropy target at 0.8 of log K (default 0.5), and
+#                  IMP-HRL with the entropy phase 1.5M env steps (default 500k). Three processes.
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -219,6 +226,12 @@ case $PIECE in
     long_train cleanup imp-hrl -massive &
     long_train cleanup maple -massive &
     long_train lift imp-hrl -massive &  # the control: Lift learns at 128 envs by ~76k env steps
+    detached_done ;;
+  cleanup-explore-bg)  # the detached job of LONG_PIECE=cleanup-explore-bg long-start
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
+    long_train cleanup imp-hrl -ent08 --sac target_entropy_factor_s=0.8 &
+    long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
+    long_train cleanup imp-hrl -phase1500k --sac entropy_schedule_env_steps=1500000 &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &

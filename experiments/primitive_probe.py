@@ -1,0 +1,163 @@
+"""What a trained run's critic and actor make of each primitive at one point of its episodes.
+
+python -m experiments.primitive_probe RUN --prefix-calls 2 --num-envs 32 [--json OUT.json]
+
+The run's deterministic policy makes ``--prefix-calls`` calls on a batch of fresh episodes
+(the eval's resets, seed ``--seed``). From that state each candidate call runs once on a copy
+of the batch: every primitive with the policy's own parameters for it (its head's mean), and
+every call of the task's scripted solution (:mod:`impjax.scripted`, parameters from the
+current state). Per candidate the table gives the policy's probability of the primitive, the
+critics' value min(Q1, Q2) of the call at the decision, the primitive reward the call then
+earned, and the task stages reached right after it. A call the critic ranks below the policy's
+choice while it pays more points at the critic (it has not learnt what the call is worth); one
+it ranks above, that the policy does not pick, points at the actor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from impjax import (
+  _xla_flags,  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
+  checkpoint,
+)
+from impjax.agents import networks as networks_lib
+from impjax.scripted import SCRIPTS, _np, encode, primitive_origins
+
+
+def policy_candidates(run, obs: jax.Array) -> tuple[dict[str, jax.Array], np.ndarray]:
+  """Each primitive with the policy's mean parameters for it: name -> [B, A] actions, and the
+  policy's primitive probabilities [B, K]."""
+  logits, mean, _ = run.networks.policy_network.apply(run.params.policy, obs)
+  k = run.networks.num_primitives
+  batch = obs.shape[0]
+  actions = {
+    f"policy {name}": networks_lib.assemble_action(jnp.full((batch,), i), jnp.tanh(mean[:, i]), k)
+    for i, name in enumerate(run.env.primitive_names)
+  }
+  return actions, _np(jax.nn.softmax(logits, axis=-1))
+
+
+def script_candidates(env, task: str, states) -> dict[str, jax.Array]:
+  """The task's scripted calls, each with its parameters from the current state."""
+  batch, origin = states.obs.shape[0], primitive_origins(env, states)
+  out = {}
+  for i, call in enumerate(SCRIPTS[task](env)):
+    params = call.params(env, states) if call.params is not None else None
+    action = encode(env, call.primitive, params, call.stiffness, batch, origin)
+    out[f"script {i} {call.primitive}"] = jnp.asarray(action)
+  return out
+
+
+def _counts(names: list[str]) -> dict[str, int]:
+  values, counts = np.unique(names, return_counts=True)
+  return {str(v): int(c) for v, c in zip(values, counts, strict=True)}
+
+
+def probe(
+  run_dir: str, prefix_calls: int, num_envs: int, seed: int, script_calls: tuple[int, ...] = ()
+) -> dict:
+  run = checkpoint.load_params(run_dir)
+  env = run.env
+  if run.params.q is None:
+    raise SystemExit(f"{run_dir}: its params/ hold no critics (a policy-only record)")
+  n_script = len(SCRIPTS[run.config["task"]](env))
+  bad = [i for i in script_calls if not 0 <= i < n_script]
+  if bad:
+    raise SystemExit(f"--script-calls: the script has calls 0..{n_script - 1}, got {bad}")
+  step = jax.jit(jax.vmap(env.step))
+  states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), num_envs))
+  prefix = []
+  k = env.num_primitives
+  for _ in range(prefix_calls):
+    logits, mean, _ = run.networks.policy_network.apply(run.params.policy, states.obs)
+    primitive = jnp.argmax(logits, axis=-1)
+    theta = jnp.take_along_axis(mean, primitive[:, None, None], axis=-2)[:, 0]
+    prefix.append([env.primitive_names[i] for i in _np(primitive)])
+    states = step(states, networks_lib.assemble_action(primitive, jnp.tanh(theta), k))
+  for i in script_calls:  # then these calls of the task's script, in this order
+    name, action = list(script_candidates(env, run.config["task"], states).items())[i]
+    prefix.append([name] * num_envs)
+    states = step(states, action)
+  candidates, probs = policy_candidates(run, states.obs)
+  candidates.update(script_candidates(env, run.config["task"], states))
+  q_fn = jax.jit(lambda obs, a: jnp.min(run.networks.q_network.apply(run.params.q, obs, a), -1))
+  rows = []
+  for name, action in candidates.items():
+    after = step(states, action)
+    stages = jax.device_get(jax.vmap(env.task_stages)(after))
+    row = {
+      "candidate": name,
+      "q": float(np.mean(_np(q_fn(states.obs, action)))),
+      "reward": float(np.mean(_np(after.reward))),
+      "stages_after": {s: float(np.mean(v)) for s, v in sorted(stages.items())},
+    }
+    if name.startswith("policy "):
+      row["prob"] = float(np.mean(probs[:, env.primitive_names.index(name.split()[1])]))
+    rows.append(row)
+  start = jax.device_get(jax.vmap(env.task_stages)(states))
+  return {
+    "run_dir": run_dir,
+    "params_epoch": run.step,
+    "num_envs": num_envs,
+    "seed": seed,
+    "prefix_calls": prefix_calls,
+    "script_calls": list(script_calls),
+    "prefix_primitives": [_counts(p) for p in prefix],
+    "stages_at_decision": {s: float(np.mean(v)) for s, v in sorted(start.items())},
+    "candidates": rows,
+  }
+
+
+def format_table(result: dict) -> str:
+  stage_names = sorted(result["candidates"][0]["stages_after"])
+  head = "| candidate | policy prob | min Q at the decision | primitive reward | "
+  head += " | ".join(f"{s} after" for s in stage_names) + " |"
+  lines = [head, "|" + "---|" * (4 + len(stage_names))]
+  for r in result["candidates"]:
+    prob = f"{r['prob']:.3f}" if "prob" in r else ""
+    cells = [r["candidate"], prob, f"{r['q']:.1f}", f"{r['reward']:.2f}"]
+    cells += [f"{100 * r['stages_after'][s]:.0f} %" for s in stage_names]
+    lines.append("| " + " | ".join(cells) + " |")
+  return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument("run_dir")
+  parser.add_argument("--prefix-calls", type=int, default=0)
+  parser.add_argument(
+    "--script-calls",
+    default="",
+    help="comma-separated indices of the task script's calls to run after the policy's "
+    "prefix calls (e.g. 0 = Cleanup's can grasp), before the probe",
+  )
+  parser.add_argument("--num-envs", type=int, default=32)
+  parser.add_argument("--seed", type=int, default=12345)
+  parser.add_argument("--json", default=None, help="also write the result here")
+  args = parser.parse_args(argv)
+  if args.prefix_calls < 0 or args.num_envs < 1:
+    parser.error("--prefix-calls must be >= 0 and --num-envs >= 1")
+  try:
+    script_calls = tuple(int(i) for i in args.script_calls.split(",") if i.strip())
+  except ValueError:
+    parser.error(f"--script-calls: comma-separated integers, got {args.script_calls!r}")
+  result = probe(args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls)
+  prefix = ", ".join(str(p) for p in result["prefix_primitives"]) or "none"
+  print(f"{args.run_dir} (params of epoch {result['params_epoch']}), {args.num_envs} episodes")
+  print(f"prefix calls (policy, then script): {prefix}")
+  print(f"stages at the decision: {result['stages_at_decision']}")
+  print(format_table(result))
+  if args.json:
+    checkpoint.write_json(args.json, result)
+    print(f"wrote {args.json}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

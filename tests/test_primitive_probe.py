@@ -1,0 +1,44 @@
+"""experiments.primitive_probe on a committed record that keeps its critics (the H100 Lift
+control of session 28: 100 % on 100 episodes, every sketch `grasp -> reach`)."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from experiments import primitive_probe
+
+LIFT_RECORD = os.path.join(
+  os.path.dirname(__file__), "..", "docs", "data", "h100-2026-12-21", "cleanup-scale",
+  "lift-imp-hrl-s0-massive",
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def lift_probe():
+  return primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345)
+
+
+def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
+  rows = {r["candidate"]: r for r in lift_probe["candidates"]}
+  # One row per primitive with the policy's probability, then the task script's calls.
+  policy = [r for r in lift_probe["candidates"] if r["candidate"].startswith("policy ")]
+  assert len(policy) == 5
+  assert sum(r["prob"] for r in policy) == pytest.approx(1.0, abs=1e-5)
+  assert "script 0 grasp" in rows and "prob" not in rows["script 0 grasp"]
+  # The record's policy opens with a grasp that holds the cube (its eval: 100 %, grasp first);
+  # the probe must hand the env that head's parameters for the row to show it.
+  assert rows["policy grasp"]["prob"] > 0.5
+  assert rows["policy grasp"]["stages_after"]["grasped"] == 1.0
+  assert rows["script 0 grasp"]["stages_after"]["grasped"] == 1.0
+  # Nothing is grasped at a fresh reset, and an open gripper holds nothing.
+  assert lift_probe["stages_at_decision"]["grasped"] == 0.0
+  assert rows["policy open"]["stages_after"]["grasped"] == 0.0
+  table = primitive_probe.format_table(lift_probe)
+  assert table.count("\n") == len(rows) + 1 and "| policy grasp |" in table
+
+
+def test_probe_rejects_a_script_call_the_task_does_not_have():
+  with pytest.raises(SystemExit, match=r"calls 0\.\.2, got \[5\]"):
+    primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=1, seed=0, script_calls=(5,))
