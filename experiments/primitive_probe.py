@@ -3,14 +3,16 @@
 python -m experiments.primitive_probe RUN --prefix-calls 2 --num-envs 32 [--json OUT.json]
 
 The run's deterministic policy makes ``--prefix-calls`` calls on a batch of fresh episodes
-(the eval's resets, seed ``--seed``). From that state each candidate call runs once on a copy
-of the batch: every primitive with the policy's own parameters for it (its head's mean), and
-every call of the task's scripted solution (:mod:`impjax.scripted`, parameters from the
-current state). Per candidate the table gives the policy's probability of the primitive, the
-critics' value min(Q1, Q2) of the call at the decision, the primitive reward the call then
-earned, and the task stages reached right after it. A call the critic ranks below the policy's
-choice while it pays more points at the critic (it has not learnt what the call is worth); one
-it ranks above, that the policy does not pick, points at the actor.
+(the eval's resets, seed ``--seed``), then the task script's ``--script-calls``. From that state
+each candidate call runs once on a copy of the batch: every primitive with the policy's own
+parameters for it (its head's mean), and every call of the task's scripted solution
+(:mod:`impjax.scripted`, parameters from the current state, laid out as the critics saw actions
+in training; with a stiffness in the action, once more with the policy's stiffness). Per
+candidate the table gives the policy's probability of the primitive, the critics' value
+min(Q1, Q2) of the call at the decision, the primitive reward the call then earned, and the
+task stages reached right after it. A call the critic ranks below the policy's choice while it
+pays more points at the critic (it has not learnt what the call is worth); one it ranks above,
+that the policy does not pick, points at the actor.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from impjax import (
   checkpoint,
 )
 from impjax.agents import networks as networks_lib
+from impjax.primitives import POSITION_PARAM_DIM, PRIMITIVE_NAMES
 from impjax.scripted import SCRIPTS, _np, encode, primitive_origins
 
 
@@ -43,14 +46,32 @@ def policy_candidates(run, obs: jax.Array) -> tuple[dict[str, jax.Array], np.nda
   return actions, _np(jax.nn.softmax(logits, axis=-1))
 
 
-def script_candidates(env, task: str, states) -> dict[str, jax.Array]:
-  """The task's scripted calls, each with its parameters from the current state."""
-  batch, origin = states.obs.shape[0], primitive_origins(env, states)
+def script_candidates(run, task: str, states) -> dict[str, jax.Array]:
+  """The task's scripted calls, each with its parameters from the current state, laid out as
+  the critics saw actions in training: a one-hot primitive (`encode` writes -1 for the others)
+  and, in the parameter dims the primitive does not read, the policy's own values for it (the
+  critics see every dim). With a stiffness in the action, each call comes once more with the
+  policy's stiffness for that primitive in place of the script's."""
+  env = run.env
+  batch, origin, k = states.obs.shape[0], primitive_origins(env, states), env.num_primitives
+  _, mean, _ = run.networks.policy_network.apply(run.params.policy, states.obs)
+  own = _np(jnp.tanh(mean))  # [B, K, P]
+  stiffness_dims = 4 if env.method.stiffness_action else 0
   out = {}
   for i, call in enumerate(SCRIPTS[task](env)):
     params = call.params(env, states) if call.params is not None else None
-    action = encode(env, call.primitive, params, call.stiffness, batch, origin)
-    out[f"script {i} {call.primitive}"] = jnp.asarray(action)
+    theta = encode(env, call.primitive, params, call.stiffness, batch, origin)[:, k:]
+    local = env.primitive_names.index(call.primitive)
+    n = POSITION_PARAM_DIM[PRIMITIVE_NAMES.index(call.primitive)]
+    theta[:, n + stiffness_dims :] = own[:, local, n + stiffness_dims :]
+    primitive = jnp.full((batch,), local)
+    name = f"script {i} {call.primitive}"
+    out[name] = networks_lib.assemble_action(primitive, jnp.asarray(theta), k)
+    if stiffness_dims:
+      theta[:, n : n + stiffness_dims] = own[:, local, n : n + stiffness_dims]
+      out[f"{name}, policy's stiffness"] = networks_lib.assemble_action(
+        primitive, jnp.asarray(theta), k
+      )
   return out
 
 
@@ -81,11 +102,13 @@ def probe(
     prefix.append([env.primitive_names[i] for i in _np(primitive)])
     states = step(states, networks_lib.assemble_action(primitive, jnp.tanh(theta), k))
   for i in script_calls:  # then these calls of the task's script, in this order
-    name, action = list(script_candidates(env, run.config["task"], states).items())[i]
+    scripted = script_candidates(run, run.config["task"], states)
+    name = next(n for n in scripted if n.startswith(f"script {i} ") and "," not in n)
+    action = scripted[name]
     prefix.append([name] * num_envs)
     states = step(states, action)
   candidates, probs = policy_candidates(run, states.obs)
-  candidates.update(script_candidates(env, run.config["task"], states))
+  candidates.update(script_candidates(run, run.config["task"], states))
   q_fn = jax.jit(lambda obs, a: jnp.min(run.networks.q_network.apply(run.params.q, obs, a), -1))
   rows = []
   for name, action in candidates.items():
