@@ -51,9 +51,6 @@ def test_transitions_emitted_only_when_primitive_ends(rollout_trace):
   np.testing.assert_allclose(tr.reward, (obs0[:, 0] > 0).astype(np.float32))
   np.testing.assert_array_equal(tr.discount, 1.0)  # MAPLE: terminals all false
   assert trace[2][2]["transitions"] == 4
-  # Per primitive (the toy's have no names: their indices): all four ran primitive 2.
-  assert [trace[2][2][f"transitions_{i}"] for i in range(3)] == [0, 0, 4]
-  assert all(trace[t][2]["transitions_2"] == 0 for t in (0, 1, 3, 4, 5))
 
 
 def test_overrun_is_dropped_and_env_reset_fresh(rollout_trace):
@@ -169,18 +166,3 @@ def test_nonfinite_loss_stops_training():
   assert err.value.epoch == 1 and seen[-1]["training/nonfinite"] > 0
   leaves = jax.tree.leaves(err.value.params.policy)
   assert all(np.all(np.isfinite(np.asarray(x))) for x in leaves)  # last good params
-
-
-def test_epoch_metrics_give_each_primitives_fraction_of_the_transitions():
-  m = {"episodes": 2.0, "transitions": 8.0, "transition_reward": 4.0, "episode_return_sum": 6.0}
-  m.update({"transitions_reach": 6.0, "transitions_grasp": 2.0, "transitions_push": 0.0})
-  out = train._epoch_metrics(m, {"prefill/transitions": 3.0}, replicated=False)
-  assert out["training/call_fraction/reach"] == 0.75 and out["training/call_fraction/push"] == 0
-  assert out["training/call_fraction/grasp"] == 0.25 and "training/transitions_grasp" not in out
-  assert out["training/primitive_reward"] == 0.5 and out["training/episode_return"] == 3.0
-  rep = train._epoch_metrics(
-    {"episodes": np.array([1.0, 0.0]), "transitions": np.array([4.0, 0.0]),
-     "transition_reward": np.zeros(2), "transitions_grasp": np.array([1.0, 0.0])},
-    {}, replicated=True,
-  )  # fmt: skip
-  np.testing.assert_array_equal(rep["training/call_fraction/grasp"], [0.25, 0.0])

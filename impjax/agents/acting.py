@@ -110,11 +110,6 @@ def control_step(
     "transition_reward": jnp.sum(jnp.where(mask, reward, 0.0)),
     "dropped_transitions": jnp.sum(finished & ~valid, dtype=jnp.float32),
   }
-  # The stored transitions per primitive: whether exploration still tries each one (Cleanup's
-  # policies stopped grasping after the entropy phase; the eval alone cannot show that).
-  ran = jnp.argmax(decision_action[:, :k], axis=-1)
-  for i, name in enumerate(getattr(env, "primitive_names", None) or map(str, range(k))):
-    stats[f"transitions_{name}"] = jnp.sum(mask & (ran == i), dtype=jnp.float32)
 
   new_rollout = RolloutState(
     env_state=next_env_state,

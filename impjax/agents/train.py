@@ -394,16 +394,12 @@ def _local_sizes(
 
 def _epoch_metrics(m: Metrics, prefill_metrics: Metrics, replicated: bool) -> Metrics:
   """One epoch's host metrics as `training/*` (plus the prefill's): the mean primitive reward
-  per transition, each primitive's fraction of the transitions (`call_fraction/NAME`) and the
-  episode sums as per-episode means (NaN without episodes)."""
+  per transition and the episode sums as per-episode means (NaN without episodes)."""
   episodes = m.pop("episodes")
   transitions = m.get("transitions", 0.0)
   # Mean primitive reward of this epoch's transitions: a learning signal every epoch, where
   # episode returns only arrive when an episode ends.
   m["primitive_reward"] = m.pop("transition_reward") / np.maximum(transitions, 1.0)
-  for key in [k for k in m if k.startswith("transitions_")]:  # acting.control_step's counts
-    fraction = m.pop(key) / np.maximum(transitions, 1.0)
-    m[f"call_fraction/{key[len('transitions_') :]}"] = fraction if replicated else float(fraction)
   sums = {k: m.pop(k) for k in list(m) if k.endswith("_sum")}
   metrics = {**prefill_metrics, **{f"training/{k}": v for k, v in m.items()}}
   metrics["training/episodes"] = episodes
