@@ -80,9 +80,7 @@
 #                  p < 0.001 and the critics rank a scripted can grasp 70 below their own
 #                  choice though it pays more: no grasped states in the replay). IMP-HRL and
 #                  MAPLE with the discrete entropy target at 0.8 of log K (default 0.5), and
-#                  IMP-HRL with the entropy phase 1.5M env steps (default 500k). Three processes;
-#                  metrics.jsonl's training/call_fraction/grasp says whether training still
-#                  tries the grasp.
+#                  IMP-HRL with the entropy phase 1.5M env steps (default 500k). Three processes.
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
