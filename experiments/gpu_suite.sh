@@ -78,7 +78,8 @@
 #                  exploration after the entropy phase (session 28: at 2M env steps both
 #                  methods push the jello box and never grasp the can; the policies give grasp
 #                  p < 0.001 and the critics rank a scripted can grasp 45 / 30 below their own
-#                  choice though it pays as much or more: no grasped states in the replay;
+#                  choice (MAPLE's pays more than that choice, IMP-HRL's about as much, and
+#                  the states after it pay more still): no grasped states in the replay;
 #                  docs/data/h100-2026-12-21/cleanup-scale/probe/). IMP-HRL and
 #                  MAPLE with the discrete entropy target at 0.8 of log K (default 0.5), and
 #                  IMP-HRL with the entropy phase 1.5M env steps (default 500k). Three processes.
