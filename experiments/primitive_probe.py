@@ -33,51 +33,65 @@ from impjax.primitives import POSITION_PARAM_DIM, PRIMITIVE_NAMES
 from impjax.scripted import SCRIPTS, _np, encode, primitive_origins
 
 
-def policy_candidates(run, obs: jax.Array) -> tuple[dict[str, jax.Array], np.ndarray]:
-  """Each primitive with the policy's mean parameters for it: name -> [B, A] actions, and the
-  policy's primitive probabilities [B, K]."""
+def policy_outputs(run, obs: jax.Array) -> tuple[np.ndarray, np.ndarray]:
+  """The policy at ``obs``: primitive probabilities [B, K] and each head's parameters
+  tanh(mean) [B, K, P] (what the deterministic policy plays for that primitive)."""
   logits, mean, _ = run.networks.policy_network.apply(run.params.policy, obs)
-  k = run.networks.num_primitives
-  batch = obs.shape[0]
-  actions = {
-    f"policy {name}": networks_lib.assemble_action(jnp.full((batch,), i), jnp.tanh(mean[:, i]), k)
+  return _np(jax.nn.softmax(logits, axis=-1)), _np(jnp.tanh(mean))
+
+
+def policy_candidates(run, own: np.ndarray) -> dict[str, jax.Array]:
+  """Each primitive with the policy's parameters for it (``own``): name -> [B, A] actions."""
+  k, batch = run.networks.num_primitives, own.shape[0]
+  return {
+    f"policy {name}": networks_lib.assemble_action(jnp.full((batch,), i), jnp.asarray(own[:, i]), k)
     for i, name in enumerate(run.env.primitive_names)
   }
-  return actions, _np(jax.nn.softmax(logits, axis=-1))
 
 
-def script_candidates(run, task: str, states) -> dict[str, jax.Array]:
-  """The task's scripted calls, each with its parameters from the current state, laid out as
-  the critics saw actions in training: a one-hot primitive (`encode` writes -1 for the others)
-  and, in the parameter dims the primitive does not read, the policy's own values for it (the
-  critics see every dim). With a stiffness in the action, each call comes once more with the
-  policy's stiffness for that primitive in place of the script's."""
+def script_actions(run, call, states, own: np.ndarray) -> list[jax.Array]:
+  """One scripted call with its parameters from the current state, laid out as the critics saw
+  actions in training: a one-hot primitive (`encode` writes -1 for the others) and, in the
+  parameter dims the primitive does not read, the policy's own values for it (``own``; the
+  critics see every dim). With a stiffness in the action, a second action: the same call with
+  the policy's stiffness for that primitive in place of the script's."""
   env = run.env
-  batch, origin, k = states.obs.shape[0], primitive_origins(env, states), env.num_primitives
-  _, mean, _ = run.networks.policy_network.apply(run.params.policy, states.obs)
-  own = _np(jnp.tanh(mean))  # [B, K, P]
+  batch, k = states.obs.shape[0], env.num_primitives
+  params = call.params(env, states) if call.params is not None else None
+  origin = primitive_origins(env, states)
+  theta = encode(env, call.primitive, params, call.stiffness, batch, origin)[:, k:]
+  local = env.primitive_names.index(call.primitive)
+  n = POSITION_PARAM_DIM[PRIMITIVE_NAMES.index(call.primitive)]
   stiffness_dims = 4 if env.method.stiffness_action else 0
+  theta[:, n + stiffness_dims :] = own[:, local, n + stiffness_dims :]
+  primitive = jnp.full((batch,), local)
+  actions = [networks_lib.assemble_action(primitive, jnp.asarray(theta), k)]
+  if stiffness_dims:
+    theta[:, n : n + stiffness_dims] = own[:, local, n : n + stiffness_dims]
+    actions.append(networks_lib.assemble_action(primitive, jnp.asarray(theta), k))
+  return actions
+
+
+def script_candidates(run, script, states, own: np.ndarray) -> dict[str, jax.Array]:
+  """Every call of the task's script (`script_actions`), named by its index and primitive."""
   out = {}
-  for i, call in enumerate(SCRIPTS[task](env)):
-    params = call.params(env, states) if call.params is not None else None
-    theta = encode(env, call.primitive, params, call.stiffness, batch, origin)[:, k:]
-    local = env.primitive_names.index(call.primitive)
-    n = POSITION_PARAM_DIM[PRIMITIVE_NAMES.index(call.primitive)]
-    theta[:, n + stiffness_dims :] = own[:, local, n + stiffness_dims :]
-    primitive = jnp.full((batch,), local)
+  for i, call in enumerate(script):
     name = f"script {i} {call.primitive}"
-    out[name] = networks_lib.assemble_action(primitive, jnp.asarray(theta), k)
-    if stiffness_dims:
-      theta[:, n : n + stiffness_dims] = own[:, local, n : n + stiffness_dims]
-      out[f"{name}, policy's stiffness"] = networks_lib.assemble_action(
-        primitive, jnp.asarray(theta), k
-      )
+    as_scripted, *at_policy_stiffness = script_actions(run, call, states, own)
+    out[name] = as_scripted
+    if at_policy_stiffness:
+      out[f"{name}, policy's stiffness"] = at_policy_stiffness[0]
   return out
 
 
 def _counts(names: list[str]) -> dict[str, int]:
   values, counts = np.unique(names, return_counts=True)
   return {str(v): int(c) for v, c in zip(values, counts, strict=True)}
+
+
+def _stage_fractions(env, states) -> dict[str, float]:
+  stages = jax.device_get(jax.vmap(env.task_stages)(states))
+  return {s: float(np.mean(v)) for s, v in sorted(stages.items())}
 
 
 def probe(
@@ -87,43 +101,38 @@ def probe(
   env = run.env
   if run.params.q is None:
     raise SystemExit(f"{run_dir}: its params/ hold no critics (a policy-only record)")
-  n_script = len(SCRIPTS[run.config["task"]](env))
-  bad = [i for i in script_calls if not 0 <= i < n_script]
+  script = SCRIPTS[run.config["task"]](env)
+  bad = [i for i in script_calls if not 0 <= i < len(script)]
   if bad:
-    raise SystemExit(f"--script-calls: the script has calls 0..{n_script - 1}, got {bad}")
+    raise SystemExit(f"--script-calls: the script has calls 0..{len(script) - 1}, got {bad}")
   step = jax.jit(jax.vmap(env.step))
   states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), num_envs))
-  prefix = []
+  deterministic = networks_lib.make_inference_fn(run.networks)
   k = env.num_primitives
-  for _ in range(prefix_calls):
-    logits, mean, _ = run.networks.policy_network.apply(run.params.policy, states.obs)
-    primitive = jnp.argmax(logits, axis=-1)
-    theta = jnp.take_along_axis(mean, primitive[:, None, None], axis=-2)[:, 0]
-    prefix.append([env.primitive_names[i] for i in _np(primitive)])
-    states = step(states, networks_lib.assemble_action(primitive, jnp.tanh(theta), k))
-  for i in script_calls:  # then these calls of the task's script, in this order
-    scripted = script_candidates(run, run.config["task"], states)
-    name = next(n for n in scripted if n.startswith(f"script {i} ") and "," not in n)
-    action = scripted[name]
-    prefix.append([name] * num_envs)
+  prefix = []
+  for _ in range(prefix_calls):  # the eval's policy: argmax primitive, tanh(mean) parameters
+    action = deterministic(run.params.policy, states.obs, jax.random.PRNGKey(0), True)
+    prefix.append([env.primitive_names[i] for i in _np(jnp.argmax(action[:, :k], axis=-1))])
     states = step(states, action)
-  candidates, probs = policy_candidates(run, states.obs)
-  candidates.update(script_candidates(run, run.config["task"], states))
+  for i in script_calls:  # then these calls of the task's script, in this order
+    own = policy_outputs(run, states.obs)[1]
+    prefix.append([f"script {i} {script[i].primitive}"] * num_envs)
+    states = step(states, script_actions(run, script[i], states, own)[0])
+  probs, own = policy_outputs(run, states.obs)
+  candidates = policy_candidates(run, own) | script_candidates(run, script, states, own)
   q_fn = jax.jit(lambda obs, a: jnp.min(run.networks.q_network.apply(run.params.q, obs, a), -1))
   rows = []
   for name, action in candidates.items():
     after = step(states, action)
-    stages = jax.device_get(jax.vmap(env.task_stages)(after))
     row = {
       "candidate": name,
       "q": float(np.mean(_np(q_fn(states.obs, action)))),
       "reward": float(np.mean(_np(after.reward))),
-      "stages_after": {s: float(np.mean(v)) for s, v in sorted(stages.items())},
+      "stages_after": _stage_fractions(env, after),
     }
     if name.startswith("policy "):
       row["prob"] = float(np.mean(probs[:, env.primitive_names.index(name.split()[1])]))
     rows.append(row)
-  start = jax.device_get(jax.vmap(env.task_stages)(states))
   return {
     "run_dir": run_dir,
     "params_epoch": run.step,
@@ -132,7 +141,7 @@ def probe(
     "prefix_calls": prefix_calls,
     "script_calls": list(script_calls),
     "prefix_primitives": [_counts(p) for p in prefix],
-    "stages_at_decision": {s: float(np.mean(v)) for s, v in sorted(start.items())},
+    "stages_at_decision": _stage_fractions(env, states),
     "candidates": rows,
   }
 
