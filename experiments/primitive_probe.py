@@ -179,6 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     script_calls = tuple(int(i) for i in args.script_calls.split(",") if i.strip())
   except ValueError:
     parser.error(f"--script-calls: comma-separated integers, got {args.script_calls!r}")
+  try:  # a folder that is not a run says so in one line, as `impjax eval` does
+    checkpoint.check_run(args.run_dir)
+  except (FileNotFoundError, ValueError) as e:
+    parser.error(str(e))
   result = probe(args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls)
   prefix = ", ".join(str(p) for p in result["prefix_primitives"]) or "none"
   print(f"{args.run_dir} (params of epoch {result['params_epoch']}), {args.num_envs} episodes")

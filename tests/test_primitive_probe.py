@@ -42,3 +42,15 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
 def test_probe_rejects_a_script_call_the_task_does_not_have():
   with pytest.raises(SystemExit, match=r"calls 0\.\.2, got \[5\]"):
     primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=1, seed=0, script_calls=(5,))
+
+
+def test_probe_cli_says_in_one_line_what_is_wrong_with_its_input(tmp_path, capsys):
+  for argv, message in (
+    ([str(tmp_path / "nowhere")], "no run folder"),
+    ([str(tmp_path)], "not a run folder"),
+    ([LIFT_RECORD, "--script-calls", "0,x"], "comma-separated integers"),
+    ([LIFT_RECORD, "--prefix-calls", "-1"], "--prefix-calls must be >= 0"),
+  ):
+    with pytest.raises(SystemExit) as e:
+      primitive_probe.main(argv)
+    assert e.value.code == 2 and message in capsys.readouterr().err, argv
