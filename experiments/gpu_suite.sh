@@ -83,6 +83,15 @@
 #                  docs/data/h100-2026-12-21/cleanup-scale/probe/). IMP-HRL and
 #                  MAPLE with the discrete entropy target at 0.8 of log K (default 0.5), and
 #                  IMP-HRL with the entropy phase 1.5M env steps (default 500k). Three processes.
+#                  LONG_PIECE=cleanup-long-bg: the two Cleanup runs of cleanup-explore-bg's
+#                  findings (session 29, docs/data/h200-2026-12-21/cleanup-explore/) as long as
+#                  the card allows: MAPLE at the 0.8 log K target (it began to grasp the can at
+#                  1.64M env steps and succeeded 2 % at 2M), and IMP-HRL at the same target with
+#                  `coupling_tax` (at the default coupling the reach and push it repeats after the
+#                  jello push earn a +4.0 compliance bonus a call, as much as the task pays, and
+#                  the scripted can grasp at the policy's stiffness holds the can in 3 of 16).
+#                  Two processes, curve evals every 262,144 env steps (3 processes with one every
+#                  65,536 spent about half of each run's wall-clock in evals).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -234,6 +243,11 @@ case $PIECE in
     long_train cleanup imp-hrl -ent08 --sac target_entropy_factor_s=0.8 &
     long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
     long_train cleanup imp-hrl -phase1500k --sac entropy_schedule_env_steps=1500000 &
+    detached_done ;;
+  cleanup-long-bg)  # the detached job of LONG_PIECE=cleanup-long-bg long-start
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
+    long_train cleanup imp-hrl -ent08-tax --sac target_entropy_factor_s=0.8 --env coupling_tax=true &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &

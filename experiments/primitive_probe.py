@@ -9,8 +9,9 @@ parameters for it (its head's mean), and every call of the task's scripted solut
 (:mod:`impjax.scripted`, parameters from the current state, laid out as the critics saw actions
 in training; with a stiffness in the action, once more with the policy's stiffness). Per
 candidate the table gives the policy's probability of the primitive, the critics' value
-min(Q1, Q2) of the call at the decision, the primitive reward the call then earned, and the
-task stages reached right after it. A call the critic ranks below the policy's choice while it
+min(Q1, Q2) of the call at the decision, the primitive reward the call then earned and its
+affordance term ``-15 (1 - a)`` (above 0 only where the coupling pays a compliance bonus), and
+the task stages reached right after it. A call the critic ranks below the policy's choice while it
 pays more points at the critic (it has not learnt what the call is worth); one it ranks above,
 that the policy does not pick, points at the actor.
 """
@@ -18,6 +19,7 @@ that the policy does not pick, points at the actor.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
 import jax
@@ -26,6 +28,7 @@ import numpy as np
 
 from impjax import (
   _xla_flags,  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
+  affordance,
   checkpoint,
 )
 from impjax.agents import networks as networks_lib
@@ -120,6 +123,9 @@ def probe(
     states = step(states, script_actions(run, script[i], states, own)[0])
   probs, own = policy_outputs(run, states.obs)
   candidates = policy_candidates(run, own) | script_candidates(run, script, states, own)
+  affordance_term = jax.jit(
+    functools.partial(affordance.affordance_penalty, factor=env.config.aff_penalty)
+  )
   q_fn = jax.jit(lambda obs, a: jnp.min(run.networks.q_network.apply(run.params.q, obs, a), -1))
   rows = []
   for name, action in candidates.items():
@@ -128,6 +134,8 @@ def probe(
       "candidate": name,
       "q": float(np.mean(_np(q_fn(states.obs, action)))),
       "reward": float(np.mean(_np(after.reward))),
+      # the reward's affordance term -15 (1 - a): positive only where the coupling pays a bonus
+      "affordance_term": float(np.mean(_np(affordance_term(after.info["affordance"])))),
       "stages_after": _stage_fractions(env, after),
     }
     if name.startswith("policy "):
@@ -149,11 +157,13 @@ def probe(
 def format_table(result: dict) -> str:
   stage_names = sorted(result["candidates"][0]["stages_after"])
   head = "| candidate | policy prob | min Q at the decision | primitive reward | "
+  head += "of it affordance | "
   head += " | ".join(f"{s} after" for s in stage_names) + " |"
-  lines = [head, "|" + "---|" * (4 + len(stage_names))]
+  lines = [head, "|" + "---|" * (5 + len(stage_names))]
   for r in result["candidates"]:
     prob = f"{r['prob']:.3f}" if "prob" in r else ""
     cells = [r["candidate"], prob, f"{r['q']:.1f}", f"{r['reward']:.2f}"]
+    cells.append(f"{r['affordance_term']:+.2f}" if "affordance_term" in r else "")
     cells += [f"{100 * r['stages_after'][s]:.0f} %" for s in stage_names]
     lines.append("| " + " | ".join(cells) + " |")
   return "\n".join(lines)

@@ -3,6 +3,7 @@ control of session 28: 100 % on 100 episodes, every sketch `grasp -> reach`)."""
 
 from __future__ import annotations
 
+import math
 import os
 
 import pytest
@@ -35,6 +36,11 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   # Nothing is grasped at a fresh reset, and an open gripper holds nothing.
   assert lift_probe["stages_at_decision"]["grasped"] == 0.0
   assert rows["policy open"]["stages_after"]["grasped"] == 0.0
+  # The affordance term -15 (1 - a) at the default coupling (w = 0.3): the scripted grasp is
+  # placed on the cube, inside MAPLE's box, and earns the compliance bonus 15 w a_K in (0, 4.5];
+  # the gripper has no keypoint and pays the stiffness price 15 w tanh(k) in [0, 3.43].
+  assert 0.0 < rows["script 0 grasp"]["affordance_term"] <= 15 * 0.3 + 1e-5
+  assert -15 * 0.3 * math.tanh(1.0) - 1e-5 <= rows["policy open"]["affordance_term"] <= 0.0
   table = primitive_probe.format_table(lift_probe)
   assert table.count("\n") == len(rows) + 1 and "| policy grasp |" in table
 
