@@ -10,8 +10,9 @@ parameters for it (its head's mean), and every call of the task's scripted solut
 in training; with a stiffness in the action, once more with the policy's stiffness). Per
 candidate the table gives the policy's probability of the primitive, the critics' value
 min(Q1, Q2) of the call at the decision, the primitive reward the call then earned and its
-affordance term ``-15 (1 - a)`` (above 0 only where the coupling pays a compliance bonus), and
-the task stages reached right after it. A call the critic ranks below the policy's choice while it
+affordance term ``-15 (1 - a)`` (above 0 only where the coupling pays a compliance bonus), the
+call's initial stiffness (where the action carries one), and the task stages reached right
+after it. A call the critic ranks below the policy's choice while it
 pays more points at the critic (it has not learnt what the call is worth); one it ranks above,
 that the policy does not pick, points at the actor.
 """
@@ -87,6 +88,16 @@ def script_candidates(run, script, states, own: np.ndarray) -> dict[str, jax.Arr
   return out
 
 
+def initial_stiffness(env, action: jax.Array) -> np.ndarray:
+  """The stiffness [B, 4] each action's primitive starts with (the env's own decoding)."""
+
+  def one(a):
+    prim_id, params, _ = env.decode_action(a)
+    return env.initial_stiffness(prim_id, params)
+
+  return _np(jax.vmap(one)(action))
+
+
 def _counts(names: list[str]) -> dict[str, int]:
   values, counts = np.unique(names, return_counts=True)
   return {str(v): int(c) for v, c in zip(values, counts, strict=True)}
@@ -138,6 +149,8 @@ def probe(
       "affordance_term": float(np.mean(_np(affordance_term(after.info["affordance"])))),
       "stages_after": _stage_fractions(env, after),
     }
+    if env.method.stiffness_action:  # the call's initial K (x, y, z, yaw), batch mean
+      row["stiffness"] = [float(v) for v in np.mean(initial_stiffness(env, action), axis=0)]
     if name.startswith("policy "):
       row["prob"] = float(np.mean(probs[:, env.primitive_names.index(name.split()[1])]))
     rows.append(row)
@@ -157,13 +170,14 @@ def probe(
 def format_table(result: dict) -> str:
   stage_names = sorted(result["candidates"][0]["stages_after"])
   head = "| candidate | policy prob | min Q at the decision | primitive reward | "
-  head += "of it affordance | "
+  head += "of it affordance | initial K (x, y, z, yaw) | "
   head += " | ".join(f"{s} after" for s in stage_names) + " |"
-  lines = [head, "|" + "---|" * (5 + len(stage_names))]
+  lines = [head, "|" + "---|" * (6 + len(stage_names))]
   for r in result["candidates"]:
     prob = f"{r['prob']:.3f}" if "prob" in r else ""
     cells = [r["candidate"], prob, f"{r['q']:.1f}", f"{r['reward']:.2f}"]
     cells.append(f"{r['affordance_term']:+.2f}" if "affordance_term" in r else "")
+    cells.append(", ".join(f"{v:.0f}" for v in r["stiffness"]) if "stiffness" in r else "")
     cells += [f"{100 * r['stages_after'][s]:.0f} %" for s in stage_names]
     lines.append("| " + " | ".join(cells) + " |")
   return "\n".join(lines)

@@ -41,6 +41,12 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   # the gripper has no keypoint and pays the stiffness price 15 w tanh(k) in [0, 3.43].
   assert 0.0 < rows["script 0 grasp"]["affordance_term"] <= 15 * 0.3 + 1e-5
   assert -15 * 0.3 * math.tanh(1.0) - 1e-5 <= rows["policy open"]["affordance_term"] <= 0.0
+  # Each call's initial stiffness: the script's constant for its grasp (impjax.scripted: K_max on
+  # x, y, z, 150 on yaw), the same K on every candidate that takes the policy's own head.
+  assert rows["script 0 grasp"]["stiffness"] == pytest.approx([300.0, 300.0, 300.0, 150.0])
+  assert rows["script 0 grasp, policy's stiffness"]["stiffness"] == pytest.approx(
+    rows["policy grasp"]["stiffness"]
+  )
   table = primitive_probe.format_table(lift_probe)
   assert table.count("\n") == len(rows) + 1 and "| policy grasp |" in table
 
