@@ -104,9 +104,10 @@
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
 #                  done) adds each run's latest params as RUN-params.tgz.
 #   lift-tax-quick Lift IMP-HRL at 1,024 envs (`massive` preset, seed 0) with `coupling_tax` beside
-#                  the default coupling, two processes, QUICK_LIMIT s each (default 220) with the
-#                  default stop rule, then 100 episodes each: whether the tax learns Lift at
-#                  scale (it has Door and Wipe records, no Lift one; session 29). ~6.5 min.
+#                  the default coupling (long_train: two processes, QUICK_LIMIT s each, default
+#                  220, no stop rule, env steps to 90 % from the curve; then 100 episodes each):
+#                  whether the tax learns Lift at scale (session 29: Door, Wipe and CPU Lift
+#                  records, none at 1,024 envs). ~6.5 min.
 #   scaling-N      N = 128 | 512 | 2048 | 8192: Lift IMP-HRL, massive preset, 3 seeds as
 #                  replicas, 6 min of training with --stop-at-success: wall-clock and env
 #                  steps to the paper's success, scaling.json (experiments/scaling.py);
@@ -327,19 +328,13 @@ case $PIECE in
         tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"
       done
     fi ;;
-  lift-tax-quick)
-    for v in default tax; do
-      d=$W/lift-imp-hrl-s0-massive-$v
-      extra=(); [ $v = tax ] && extra=(--env coupling_tax=true)
-      (XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 timeout $((${QUICK_LIMIT:-220} + 120)) python3 -m \
-        impjax.cli train --task lift --method imp-hrl --seed 0 --num-envs 1024 --preset massive \
-        --env-steps 30000000 --time-limit "${QUICK_LIMIT:-220}" --eval-envs 20 --no-progress \
-        --out $d "${extra[@]}" >$d.log 2>&1
-       XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 timeout 200 python3 -m impjax.cli eval $d \
-         --episodes 100 >>$d.log 2>&1) &
-    done
+  lift-tax-quick)  # long_train's runs, short: the whole QUICK_LIMIT each, then 100 episodes
+    LONG_LIMIT=${QUICK_LIMIT:-220}
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000)
+    long_train lift imp-hrl -default-massive &
+    long_train lift imp-hrl -tax-massive --env coupling_tax=true &
     wait
-    for v in default tax; do echo "== $v"; grep -E "eval at|done:|success rate|max interaction|compositionality|stages reached" $W/lift-imp-hrl-s0-massive-$v.log | tail -12; done ;;
+    long_status ;;
   learn-lift)
     A_ARGS="--tasks lift --methods imp-hrl --sac q_layer_norm=true" \
     B_ARGS="--tasks lift --methods imp-hrl --sac max_alpha=2.0" \

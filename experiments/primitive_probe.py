@@ -88,16 +88,6 @@ def script_candidates(run, script, states, own: np.ndarray) -> dict[str, jax.Arr
   return out
 
 
-def initial_stiffness(env, action: jax.Array) -> np.ndarray:
-  """The stiffness [B, 4] each action's primitive starts with (the env's own decoding)."""
-
-  def one(a):
-    prim_id, params, _ = env.decode_action(a)
-    return env.initial_stiffness(prim_id, params)
-
-  return _np(jax.vmap(one)(action))
-
-
 def _counts(names: list[str]) -> dict[str, int]:
   values, counts = np.unique(names, return_counts=True)
   return {str(v): int(c) for v, c in zip(values, counts, strict=True)}
@@ -134,6 +124,8 @@ def probe(
     states = step(states, script_actions(run, script[i], states, own)[0])
   probs, own = policy_outputs(run, states.obs)
   candidates = policy_candidates(run, own) | script_candidates(run, script, states, own)
+  # each action's initial stiffness [B, 4], decoded as the env does
+  initial_stiffness = jax.jit(jax.vmap(lambda a: env.initial_stiffness(*env.decode_action(a)[:2])))
   affordance_term = jax.jit(
     functools.partial(affordance.affordance_penalty, factor=env.config.aff_penalty)
   )
@@ -150,7 +142,7 @@ def probe(
       "stages_after": _stage_fractions(env, after),
     }
     if env.method.stiffness_action:  # the call's initial K (x, y, z, yaw), batch mean
-      row["stiffness"] = [float(v) for v in np.mean(initial_stiffness(env, action), axis=0)]
+      row["stiffness"] = [float(v) for v in np.mean(_np(initial_stiffness(action)), axis=0)]
     if name.startswith("policy "):
       row["prob"] = float(np.mean(probs[:, env.primitive_names.index(name.split()[1])]))
     rows.append(row)
@@ -176,7 +168,7 @@ def format_table(result: dict) -> str:
   for r in result["candidates"]:
     prob = f"{r['prob']:.3f}" if "prob" in r else ""
     cells = [r["candidate"], prob, f"{r['q']:.1f}", f"{r['reward']:.2f}"]
-    cells.append(f"{r['affordance_term']:+.2f}" if "affordance_term" in r else "")
+    cells.append(f"{r['affordance_term']:+.2f}")
     cells.append(", ".join(f"{v:.0f}" for v in r["stiffness"]) if "stiffness" in r else "")
     cells += [f"{100 * r['stages_after'][s]:.0f} %" for s in stage_names]
     lines.append("| " + " | ".join(cells) + " |")
