@@ -14,7 +14,13 @@ import os
 
 from impjax import validation as v
 from impjax.cli_args import as_flag, given_options, parse_overrides
-from impjax.train_run import _error, build_configs, check_devices, train_run  # noqa: F401
+from impjax.train_run import (  # noqa: F401
+  _error,
+  build_configs,
+  check_devices,
+  init_source,
+  train_run,
+)
 from impjax.validation import frozen
 
 # The old private name of `train_run` (impjax.suite called it).
@@ -91,6 +97,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
   p.add_argument("--out", default=None, help="run folder (default runs/TASK-METHOD-sSEED)")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
+  p.add_argument(
+    "--init-from",
+    default=None,
+    metavar="RUN",
+    help="start a new run from the policy, critics and temperatures of the run folder RUN "
+    "(same task and method; fresh optimiser states, replay and env-step count): to train on "
+    "past a run's budget on another machine or session, or with other --env/--sac settings",
+  )
+  p.add_argument(
+    "--init-epoch",
+    type=int,
+    default=None,
+    metavar="E",
+    help="with --init-from: that run's parameters of epoch E (params/ or snapshots/; "
+    "default its latest)",
+  )
   p.add_argument(
     "--keep-params-every-steps",
     type=int,
@@ -197,6 +219,7 @@ RUN_CHECKS: dict[str, v.Kind] = {
   # 0 is valid: stop after the first epoch (startup benchmarks use it).
   "time_limit": v.NON_NEGATIVE,
   "keep_params_every_steps": v.POSITIVE_INT,
+  "init_epoch": v.NON_NEGATIVE_INT,
 }
 UNSET = (
   "env_steps",
@@ -207,6 +230,7 @@ UNSET = (
   "stop_at_success",
   "time_limit",
   "keep_params_every_steps",
+  "init_epoch",
 )
 
 
@@ -250,6 +274,14 @@ def run(args: argparse.Namespace) -> int:
     v.check_args(args, RUN_CHECKS, skip_none=UNSET)
     if os.path.exists(out) and not os.path.isdir(out):
       raise ValueError(f"--out {out} is a file, not a folder")
+    init_from, init_epoch = getattr(args, "init_from", None), getattr(args, "init_epoch", None)
+    if init_from is not None and args.resume:
+      raise ValueError(
+        "--init-from starts a new run from another run's parameters, --resume continues the "
+        "run in --out from its own checkpoint: give one of them"
+      )
+    if init_epoch is not None and init_from is None:
+      raise ValueError("--init-epoch picks an epoch of --init-from's run: give --init-from")
   except ValueError as e:
     return _error(str(e))
   if args.resume:
@@ -304,7 +336,9 @@ def run(args: argparse.Namespace) -> int:
         sac_overrides=sac_overrides,
       )
       _, sac = build_configs(run_cfg)
-    except ValueError as e:
+      if init_from is not None:
+        run_cfg["init_from"] = init_source(init_from, init_epoch, run_cfg)
+    except (ValueError, FileNotFoundError) as e:
       return _error(str(e))
     if os.path.exists(os.path.join(out, "config.json")):
       return _error(f"{out} already holds a run: pass --resume to continue it, or another --out")

@@ -14,6 +14,7 @@ import sys
 import time
 from typing import Any
 
+from impjax import run_logging
 from impjax import validation as v
 from impjax.run_logging import (
   BestEval,
@@ -110,6 +111,69 @@ def check_devices(num_envs: int, sac: Any, device_count: int) -> None:
     )
 
 
+def init_source(run_dir: str, epoch: int | None, run_cfg: dict) -> dict:
+  """The ``init_from`` record of a new run warm-started from the parameters of the run folder
+  ``run_dir`` (its latest, or those of ``epoch``), checked before any env is built: the source
+  must be a run of the same task and method. Records the source's env steps at that epoch, so
+  that the new run's curve can be read as a continuation."""
+  from impjax import checkpoint
+
+  cfg, latest = checkpoint.check_run(run_dir)
+  if epoch is not None:
+    checkpoint.epoch_kind(run_dir, epoch)  # an epoch not kept: the ones there are, listed
+  for key in ("task", "method"):
+    if cfg[key] != run_cfg[key]:
+      raise ValueError(
+        f"--init-from {run_dir} is a run of --{key} {cfg[key]}, this run's --{key} is "
+        f"{run_cfg[key]}: warm-start from a run of the same task and method"
+      )
+  step = latest if epoch is None else epoch
+  rows = [r for r in run_logging.logged_rows(run_dir) if r.get("training/epoch") == step]
+  return {
+    "run": os.path.abspath(run_dir),
+    "epoch": step,
+    "env_steps": rows[-1].get("env_steps") if rows else None,
+  }
+
+
+def load_init_params(init_from: dict, env: Any, sac: Any) -> Any:
+  """The agent parameters (policy, critics, target critics, temperatures) a warm-started run
+  begins with, checked against the networks this run builds: a source with other observation
+  or action sizes or other hidden layers is refused with the first parameter that differs."""
+  import jax
+
+  from impjax import checkpoint
+  from impjax.agents import train as sac_train
+
+  src, epoch = init_from["run"], init_from["epoch"]
+  params = checkpoint.load_params(src, checkpoint.epoch_kind(src, epoch), epoch).params
+  if params.q is None or params.target_q is None:
+    raise ValueError(
+      f"--init-from {src}: its epoch {epoch} holds a policy without critics (an export); "
+      "warm-start from a training run's params/"
+    )
+  networks = sac_train.make_networks(env, sac)
+  like = jax.eval_shape(
+    lambda: sac_train.init_learner(networks, sac, jax.random.PRNGKey(0)).agent_params()
+  )
+  theirs = jax.tree_util.tree_flatten_with_path(params)[0]
+  ours = jax.tree_util.tree_flatten_with_path(like)[0]
+  for (path_t, a), (path_o, b) in zip(theirs, ours, strict=False):
+    if path_t != path_o or a.shape != b.shape:
+      raise ValueError(
+        f"--init-from {src}: its networks differ from this run's at "
+        f"{jax.tree_util.keystr(path_o)} (theirs {jax.tree_util.keystr(path_t)} "
+        f"{tuple(a.shape)}, this run's {tuple(b.shape)}): give the same --sac "
+        "*_hidden_layer_sizes and env options that change the observation"
+      )
+  if len(theirs) != len(ours):
+    raise ValueError(
+      f"--init-from {src}: its networks have {len(theirs)} parameter arrays, this run's "
+      f"{len(ours)}: give the same --sac *_hidden_layer_sizes and q_layer_norm"
+    )
+  return params
+
+
 _RUNS_STARTED: list[str] = []  # train_run calls of this process so far (start-up timing)
 
 
@@ -153,6 +217,16 @@ def train_run(
   _, sac = build_configs(run_cfg)
   if note := uncached_compile_note(env.config):
     print(note, flush=True)
+  init_params = None
+  if run_cfg.get("init_from") and not resume:  # a resumed run's checkpoint supersedes it
+    init_params = load_init_params(run_cfg["init_from"], env, sac)
+    if sac.entropy_schedule_env_steps > 0:
+      print(
+        f"note: warm-started from {run_cfg['init_from']['run']}; the entropy schedule starts "
+        f"again (its initial targets for {sac.entropy_schedule_env_steps:,} env steps): "
+        "--sac entropy_schedule_env_steps=0 trains at the final targets from the start",
+        flush=True,
+      )
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
@@ -190,6 +264,7 @@ def train_run(
       eval_every=eval_every,
       checkpoint_fn=hooks.params_fn,
       checkpoint_every=eval_every,
+      restore_params=init_params,
       state_checkpoint_fn=hooks.state_fn,
       restore_state_fn=hooks.restore_fn if resume else None,
       time_limit_s=time_limit_s,

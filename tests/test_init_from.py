@@ -1,0 +1,94 @@
+"""`impjax train --init-from RUN`: a new run that starts from another run's policy, critics and
+temperatures (the toy env dressed as a task, tests/toy_task.py)."""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import numpy as np
+import pytest
+import toy_task
+
+from impjax import checkpoint, run_logging
+
+# Learning rates and tau so small that float32 parameters cannot move: a run trained with them
+# ends with the parameters it started from, so its saved params show where it started.
+FROZEN = [
+  "--sac", "policy_learning_rate=1e-30", "--sac", "q_learning_rate=1e-30",
+  "--sac", "alpha_learning_rate=1e-30", "--sac", "tau=1e-30",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def toy_cli(tmp_path_factory):
+  """`cli.main` with `envs_mjx.make` returning the toy task, and a source run of 2 epochs."""
+  import envs_mjx
+  from impjax import cli
+
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(envs_mjx, "make", lambda *a, **k: toy_task.ToyTask())
+    src = str(tmp_path_factory.mktemp("init") / "src")
+    assert cli.main(toy_task.train_argv(src, 2)) == 0
+    yield cli.main, src
+
+
+def _flat(run_dir):
+  params = checkpoint.load_params(run_dir).params
+  return np.concatenate([np.ravel(x) for x in jax.tree.leaves(jax.device_get(params))])
+
+
+def test_a_warm_started_run_begins_from_the_source_runs_parameters(toy_cli, tmp_path):
+  main, src = toy_cli
+  warm, cold = str(tmp_path / "warm"), str(tmp_path / "cold")
+  assert main(toy_task.train_argv(warm, 1) + FROZEN + ["--init-from", src]) == 0
+  assert main(toy_task.train_argv(cold, 1) + FROZEN) == 0
+  np.testing.assert_allclose(_flat(warm), _flat(src), rtol=1e-6, atol=1e-12)
+  # Without --init-from the same frozen run keeps its own fresh initialisation.
+  assert np.max(np.abs(_flat(cold) - _flat(src))) > 1e-3
+  record = checkpoint.read_config(warm)["init_from"]
+  src_rows = [r for r in run_logging.read_metrics(src) if r["training/epoch"] == 2]
+  assert record == {
+    "run": os.path.abspath(src),
+    "epoch": 2,
+    "env_steps": src_rows[-1]["env_steps"],
+  }
+  assert record["env_steps"] == toy_task.PREFILL + 2 * toy_task.EPOCH_STEPS
+
+
+def test_a_warm_start_from_an_earlier_kept_epoch(toy_cli, tmp_path, capsys):
+  main, src = toy_cli
+  out = str(tmp_path / "run")
+  assert main(toy_task.train_argv(out, 1) + ["--init-from", src, "--init-epoch", "1"]) == 0
+  assert checkpoint.read_config(out)["init_from"]["epoch"] == 1
+  assert "entropy schedule starts again" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+  "extra, message",
+  [
+    (["--init-epoch", "7"], "has no parameters of epoch 7 (params/ and snapshots/ hold: 1, 2)"),
+    (["--method", "maple"], "is a run of --method imp-hrl, this run's --method is maple"),
+    (["--sac", "q_hidden_layer_sizes=[32,32,32]"], "its networks"),
+    (["--sac", "policy_hidden_layer_sizes=[16,16]"], "its networks differ from this run's at"),
+    (["--resume"], "give one of them"),
+  ],
+)
+def test_a_warm_start_that_cannot_work_is_refused_before_a_folder_is_written(
+  toy_cli, tmp_path, capsys, extra, message
+):
+  main, src = toy_cli
+  out = str(tmp_path / "run")
+  assert main(toy_task.train_argv(out, 1) + ["--init-from", src, *extra]) == 2
+  err = capsys.readouterr().err
+  assert message in err and "Traceback" not in err
+  assert not os.path.exists(os.path.join(out, "config.json"))
+
+
+def test_init_epoch_needs_init_from_and_a_missing_source_is_named(toy_cli, tmp_path, capsys):
+  main, _ = toy_cli
+  out = str(tmp_path / "run")
+  assert main(toy_task.train_argv(out, 1) + ["--init-epoch", "1"]) == 2
+  assert "give --init-from" in capsys.readouterr().err
+  assert main(toy_task.train_argv(out, 1) + ["--init-from", str(tmp_path / "none")]) == 2
+  assert f"no run folder {tmp_path / 'none'}" in capsys.readouterr().err
