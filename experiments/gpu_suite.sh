@@ -92,6 +92,16 @@
 #                  the scripted can grasp at the policy's stiffness holds the can in 3 of 16).
 #                  Two processes, curve evals every 262,144 env steps (3 processes with one every
 #                  65,536 spent about half of each run's wall-clock in evals).
+#                  LONG_PIECE=cleanup-continue-bg: session 29's two ent08 Cleanup runs trained on
+#                  from their last params (`impjax train --init-from`, carry [".whl-min",
+#                  ".init"]: .init/cleanup-{maple,imp-hrl}-s0-ent08/ hold their config.json,
+#                  metrics.jsonl and params/ from docs/data/h200-2026-12-21/cleanup-explore/),
+#                  fresh replay, the entropy schedule off (its high-entropy phase is behind
+#                  them): MAPLE as it was (it grasped the can from 1.64M env steps, 2 % at 2M),
+#                  IMP-HRL with `coupling_tax` (whether the policy that idles at a keypoint for
+#                  the bonus moves on to the can once the bonus is gone). Two processes, curve
+#                  evals every 262,144 env steps; env steps count from 0 again (config.json's
+#                  init_from has the source's 2.0M / 1.9M).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -253,6 +263,13 @@ case $PIECE in
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
     long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
     long_train cleanup imp-hrl -ent08-tax --sac target_entropy_factor_s=0.8 --env coupling_tax=true &
+    detached_done ;;
+  cleanup-continue-bg)  # the detached job of LONG_PIECE=cleanup-continue-bg long-start
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
+      --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
+    long_train cleanup maple -ent08-cont --init-from ${INIT_DIR:-.init}/cleanup-maple-s0-ent08 &
+    long_train cleanup imp-hrl -ent08-tax-cont --env coupling_tax=true \
+      --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &
