@@ -24,7 +24,9 @@ STAGE_PREFIX = "eval/stage/"
 
 def run_curve(run_dir: str, name: str | None = None) -> dict[str, Any]:
   """A run's name (default: its folder's), task, method, seed and its curve evals: env steps,
-  success and each stage."""
+  success and each stage. A run warm-started from another (`impjax train --init-from`) counts
+  its env steps on from the source's (config.json's ``init_from``), so that the two curves
+  drawn together read as one run's."""
   with open(os.path.join(run_dir, "config.json")) as f:
     cfg = json.load(f)
   rows = read_metrics(run_dir)
@@ -34,13 +36,15 @@ def run_curve(run_dir: str, name: str | None = None) -> dict[str, Any]:
   stages = list(
     dict.fromkeys(k[len(STAGE_PREFIX) :] for r in evals for k in r if k.startswith(STAGE_PREFIX))
   )
+  offset = int((cfg.get("init_from") or {}).get("env_steps") or 0)
   return dict(
     name=name or os.path.basename(os.path.normpath(run_dir)),
     task=cfg["task"],
     method=cfg["method"],
     seed=cfg["seed"],
-    env_steps_trained=int(max((r.get("training/env_steps", 0) for r in rows), default=0)),
-    env_steps=[int(r["training/env_steps"]) for r in evals],
+    env_steps_offset=offset,
+    env_steps_trained=offset + int(max((r.get("training/env_steps", 0) for r in rows), default=0)),
+    env_steps=[offset + int(r["training/env_steps"]) for r in evals],
     success=[r["eval/episode_success"] for r in evals],
     stages={s: [r.get(STAGE_PREFIX + s) for r in evals] for s in stages},
   )

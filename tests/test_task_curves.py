@@ -7,9 +7,10 @@ import json
 from experiments import task_curves
 
 
-def _run(folder, task, method, rows):
+def _run(folder, task, method, rows, **config):
   folder.mkdir(parents=True)
-  (folder / "config.json").write_text(json.dumps({"task": task, "method": method, "seed": 3}))
+  config = {"task": task, "method": method, "seed": 3, **config}
+  (folder / "config.json").write_text(json.dumps(config))
   (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
   return str(folder)
 
@@ -57,3 +58,15 @@ def test_a_run_with_no_eval_yet_and_shared_folder_names(tmp_path):
   assert [r["name"] for r in out["runs"]] == task_curves.run_names(runs)
   assert (tmp_path / "out" / "success.png").stat().st_size > 0
   assert (tmp_path / "out" / "stages.png").stat().st_size > 0
+
+
+def test_a_warm_started_run_counts_on_from_its_sources_env_steps(tmp_path):
+  init = {"run": "/runs/src", "epoch": 7, "env_steps": 100_000}
+  run = _run(tmp_path / "cont", "cleanup", "maple", ROWS, init_from=init)
+  curve = task_curves.run_curve(run)
+  assert curve["env_steps"] == [101_024, 101_536, 102_048]
+  assert curve["env_steps_trained"] == 102_560 and curve["env_steps_offset"] == 100_000
+  assert task_curves.summarize(curve)["best_at"] == 101_536
+  # A source without a recorded count (no metrics row at its epoch): no offset.
+  bare = _run(tmp_path / "bare", "cleanup", "maple", ROWS, init_from={**init, "env_steps": None})
+  assert task_curves.run_curve(bare)["env_steps"] == [1024, 1536, 2048]
