@@ -78,7 +78,7 @@ def evaluate_run(
 
   log = log or (lambda line: None)
   log(f"loading {run_dir} ({kind}/)")
-  env, networks, params, step, _ = checkpoint.load_params(run_dir, kind, epoch)
+  env, networks, params, step, cfg = checkpoint.load_params(run_dir, kind, epoch)
   evaluator = acting.make_evaluator(
     env,
     networks,
@@ -114,6 +114,8 @@ def evaluate_run(
       [names[i] for i in s] for s in metrics.failed_sketches(out["primitive_sequence"], success)
     ],
   }
+  if cfg.get("init_from"):  # warm-started: its epochs count from the source's parameters
+    result["init_from"] = cfg["init_from"]
   result["stages"], result["stages_failed"] = stage_fractions(out["stages"], success)
   if "mean_stiffness" in out:
     result["mean_stiffness"] = [float(v) for v in np.mean(out["mean_stiffness"], axis=0)]
@@ -155,6 +157,9 @@ def run(args: argparse.Namespace) -> int:
     return 2
   log("done")
   print(f"run {r['run_dir']} (params of epoch {r['params_epoch']}), {r['episodes']} episodes")
+  if src := r.get("init_from"):
+    steps = f", {src['env_steps']:,} env steps" if src.get("env_steps") is not None else ""
+    print(f"  warm-started from   {src['run']} (epoch {src['epoch']}{steps})")
   print(f"  success rate        {100 * r['success_rate']:.1f} %")
   if math.isfinite(r["max_force_mean"]):
     force = f"{r['max_force_mean']:.1f} ± {r['max_force_std']:.1f} N (successes)"

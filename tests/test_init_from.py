@@ -3,6 +3,7 @@ temperatures (the toy env dressed as a task, tests/toy_task.py)."""
 
 from __future__ import annotations
 
+import json
 import os
 
 import jax
@@ -38,7 +39,7 @@ def _flat(run_dir):
   return np.concatenate([np.ravel(x) for x in jax.tree.leaves(jax.device_get(params))])
 
 
-def test_a_warm_started_run_begins_from_the_source_runs_parameters(toy_cli, tmp_path):
+def test_a_warm_started_run_begins_from_the_source_runs_parameters(toy_cli, tmp_path, capsys):
   main, src = toy_cli
   warm, cold = str(tmp_path / "warm"), str(tmp_path / "cold")
   assert main(toy_task.train_argv(warm, 1) + FROZEN + ["--init-from", src]) == 0
@@ -54,6 +55,10 @@ def test_a_warm_started_run_begins_from_the_source_runs_parameters(toy_cli, tmp_
     "env_steps": src_rows[-1]["env_steps"],
   }
   assert record["env_steps"] == toy_task.PREFILL + 2 * toy_task.EPOCH_STEPS
+  # `impjax eval` says where the run started (its epochs count from there).
+  assert main(["eval", warm, "--episodes", "4", "--out", str(tmp_path / "eval.json")]) == 0
+  assert json.loads((tmp_path / "eval.json").read_text())["init_from"] == record
+  assert f"warm-started from   {os.path.abspath(src)} (epoch 2, " in capsys.readouterr().out
 
 
 def test_a_warm_start_from_an_earlier_kept_epoch(toy_cli, tmp_path, capsys):

@@ -56,6 +56,10 @@ def train_argv(out: str, epochs: int, eval_every: int = 1) -> list[str]:
 @dataclasses.dataclass(frozen=True)
 class ToyTask(toy_env.ToyPrimitiveEnv):
   @property
+  def primitive_names(self) -> tuple[str, ...]:  # what `impjax eval` prints sequences with
+    return tuple(f"p{k}" for k in range(self.num_primitives))
+
+  @property
   def config(self):
     return types.SimpleNamespace(
       horizon=self.horizon, primitives=types.SimpleNamespace(max_calls=self.durations)
