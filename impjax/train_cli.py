@@ -97,22 +97,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
   p.add_argument("--eval-envs", type=int, default=32, help="episodes per eval")
   p.add_argument("--out", default=None, help="run folder (default runs/TASK-METHOD-sSEED)")
   p.add_argument("--resume", action="store_true", help="continue the run in --out")
-  p.add_argument(
-    "--init-from",
-    default=None,
-    metavar="RUN",
-    help="start a new run from the policy, critics and temperatures of the run folder RUN "
-    "(same task and method; fresh optimiser states, replay and env-step count): to train on "
-    "past a run's budget on another machine or session, or with other --env/--sac settings",
-  )
-  p.add_argument(
-    "--init-epoch",
-    type=int,
-    default=None,
-    metavar="E",
-    help="with --init-from: that run's parameters of epoch E (params/ or snapshots/; "
-    "default its latest)",
-  )
+  add_init_arguments(p)
   p.add_argument(
     "--keep-params-every-steps",
     type=int,
@@ -163,6 +148,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     action="store_true",
     help="multi-host: call jax.distributed.initialize() first (reads JAX_COORDINATOR_ADDRESS, "
     "JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
+  )
+
+
+def add_init_arguments(p: argparse.ArgumentParser) -> None:
+  """The warm-start flags: a source run and one of its epochs."""
+  p.add_argument(
+    "--init-from",
+    default=None,
+    metavar="RUN",
+    help="start a new run from the policy, critics and temperatures of the run folder RUN "
+    "(same task and method; fresh optimiser states, replay and env-step count): to train on "
+    "past a run's budget on another machine or session, or with other --env/--sac settings",
+  )
+  p.add_argument(
+    "--init-epoch",
+    type=int,
+    default=None,
+    metavar="E",
+    help="with --init-from: that run's parameters of epoch E (params/ or snapshots/; "
+    "default its latest)",
   )
 
 
@@ -265,6 +270,19 @@ def resume_conflicts(args: argparse.Namespace, saved: dict) -> list[str]:
   return conflicts
 
 
+def _init_flags(args: argparse.Namespace) -> tuple[str | None, int | None]:
+  """(--init-from, --init-epoch), refused where they cannot mean anything."""
+  init_from, init_epoch = getattr(args, "init_from", None), getattr(args, "init_epoch", None)
+  if init_from is not None and args.resume:
+    raise ValueError(
+      "--init-from starts a new run from another run's parameters, --resume continues the "
+      "run in --out from its own checkpoint: give one of them"
+    )
+  if init_epoch is not None and init_from is None:
+    raise ValueError("--init-epoch picks an epoch of --init-from's run: give --init-from")
+  return init_from, init_epoch
+
+
 def run(args: argparse.Namespace) -> int:
   from impjax.methods import get_method
 
@@ -274,14 +292,7 @@ def run(args: argparse.Namespace) -> int:
     v.check_args(args, RUN_CHECKS, skip_none=UNSET)
     if os.path.exists(out) and not os.path.isdir(out):
       raise ValueError(f"--out {out} is a file, not a folder")
-    init_from, init_epoch = getattr(args, "init_from", None), getattr(args, "init_epoch", None)
-    if init_from is not None and args.resume:
-      raise ValueError(
-        "--init-from starts a new run from another run's parameters, --resume continues the "
-        "run in --out from its own checkpoint: give one of them"
-      )
-    if init_epoch is not None and init_from is None:
-      raise ValueError("--init-epoch picks an epoch of --init-from's run: give --init-from")
+    init_from, init_epoch = _init_flags(args)
   except ValueError as e:
     return _error(str(e))
   if args.resume:

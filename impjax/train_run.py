@@ -174,6 +174,41 @@ def load_init_params(init_from: dict, env: Any, sac: Any) -> Any:
   return params
 
 
+def warm_start_params(run_cfg: dict, env: Any, sac: Any) -> Any:
+  """A new run's starting parameters: those of its ``init_from`` source (`load_init_params`),
+  with a note when the entropy schedule will run again over them; None for a fresh start (a
+  resumed run's checkpoint supersedes its ``init_from``: train_run asks for new runs only)."""
+  if not run_cfg.get("init_from"):
+    return None
+  params = load_init_params(run_cfg["init_from"], env, sac)
+  if sac.entropy_schedule_env_steps > 0:
+    print(
+      f"note: warm-started from {run_cfg['init_from']['run']}; the entropy schedule starts "
+      f"again (its initial targets for {sac.entropy_schedule_env_steps:,} env steps): "
+      "--sac entropy_schedule_env_steps=0 trains at the final targets from the start",
+      flush=True,
+    )
+  return params
+
+
+def _curve_eval_fn(
+  env: Any, sac: Any, run_cfg: dict, stop_at_success: float | None, stop_confirm_evals: int
+) -> Any:
+  """The run's curve eval: ``eval_envs`` deterministic episodes from resets of its own seed,
+  with the fresh evals that confirm a stop (`with_stop_confirmation`)."""
+  from impjax.agents import train as sac_train
+  from impjax.metrics import with_stop_confirmation
+
+  eval_fn = sac_train.make_eval_fn(
+    env,
+    sac,
+    num_envs=run_cfg["eval_envs"],
+    num_control_steps=env.episode_control_steps,
+    seed=run_cfg["seed"] + 10_000,
+  )
+  return with_stop_confirmation(eval_fn, stop_at_success, stop_confirm_evals)
+
+
 _RUNS_STARTED: list[str] = []  # train_run calls of this process so far (start-up timing)
 
 
@@ -202,7 +237,7 @@ def train_run(
   from impjax import checkpoint
   from impjax.agents import config as sac_config
   from impjax.agents import train as sac_train
-  from impjax.metrics import success_stop, with_stop_confirmation
+  from impjax.metrics import success_stop
   from impjax.startup import StartupTimer
 
   # The process's start counts for its first run only (the suite trains several in one process).
@@ -217,16 +252,7 @@ def train_run(
   _, sac = build_configs(run_cfg)
   if note := uncached_compile_note(env.config):
     print(note, flush=True)
-  init_params = None
-  if run_cfg.get("init_from") and not resume:  # a resumed run's checkpoint supersedes it
-    init_params = load_init_params(run_cfg["init_from"], env, sac)
-    if sac.entropy_schedule_env_steps > 0:
-      print(
-        f"note: warm-started from {run_cfg['init_from']['run']}; the entropy schedule starts "
-        f"again (its initial targets for {sac.entropy_schedule_env_steps:,} env steps): "
-        "--sac entropy_schedule_env_steps=0 trains at the final targets from the start",
-        flush=True,
-      )
+  init_params = None if resume else warm_start_params(run_cfg, env, sac)
   if not resume:
     if run_cfg["preset"] == "auto":  # the run folder records what it resolved to
       run_cfg = {**run_cfg, "preset": sac_config.auto_preset()}
@@ -237,18 +263,10 @@ def train_run(
       "device": str(jax.devices()[0]),
     }
     checkpoint.write_config(out, run_cfg)
-  num_envs = run_cfg["num_envs"]
   # Eval cadence: --eval-every (epochs) wins; None lets `train` take the config's
   # `eval_every_env_steps` (the preset's, or --eval-every-steps).
   eval_every = run_cfg.get("eval_every")
-  eval_fn = sac_train.make_eval_fn(
-    env,
-    sac,
-    num_envs=run_cfg["eval_envs"],
-    num_control_steps=env.episode_control_steps,
-    seed=run_cfg["seed"] + 10_000,
-  )
-  eval_fn = with_stop_confirmation(eval_fn, stop_at_success, stop_confirm_evals)
+  eval_fn = _curve_eval_fn(env, sac, run_cfg, stop_at_success, stop_confirm_evals)
 
   total = run_cfg["env_steps"]
   hooks = _RunHooks(out, total, progress, startup, keep_params_every_steps)
@@ -256,7 +274,7 @@ def train_run(
     _, params, metrics = sac_train.train(
       env,
       sac,
-      num_envs=num_envs,
+      num_envs=run_cfg["num_envs"],
       seed=run_cfg["seed"],
       num_env_steps=total,
       progress_fn=hooks.progress_fn,
