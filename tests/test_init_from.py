@@ -97,3 +97,26 @@ def test_init_epoch_needs_init_from_and_a_missing_source_is_named(toy_cli, tmp_p
   assert "give --init-from" in capsys.readouterr().err
   assert main(toy_task.train_argv(out, 1) + ["--init-from", str(tmp_path / "none")]) == 2
   assert f"no run folder {tmp_path / 'none'}" in capsys.readouterr().err
+
+
+def test_policy_delay_holds_policy_and_temperatures_while_the_critics_learn():
+  """`policy_delay_env_steps`: until then only the critics move (a warm start's policy is not
+  pulled around by critics fitted to a handful of fresh transitions); 0 moves everything."""
+  from envs_mjx import toy as toy_env
+  from impjax.agents import train
+
+  env = toy_env.ToyPrimitiveEnv()
+  _, start, _ = train.train(env, toy_task.TINY_SAC, num_envs=16, seed=1, num_epochs=1)
+
+  def after(delay):
+    cfg = toy_task.TINY_SAC.replace(policy_delay_env_steps=delay)
+    return train.train(env, cfg, num_envs=16, seed=2, num_epochs=2, restore_params=start)[1]
+
+  def moved(a, b):
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y))))
+               for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))  # fmt: skip
+
+  held, free = after(10**9), after(0)
+  assert moved(held.policy, start.policy) == 0.0 and moved(held.log_alpha, start.log_alpha) == 0.0
+  assert moved(held.q, start.q) > 1e-4
+  assert moved(free.policy, start.policy) > 1e-4 and moved(free.log_alpha, start.log_alpha) > 0

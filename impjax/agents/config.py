@@ -56,6 +56,11 @@ class SACConfig:
   # default is measured (docs/design.md, "Entropy phase"): long enough that a near-uniform
   # policy has put grasp/push/door rewards in the replay on every task.
   entropy_schedule_env_steps: int = 60_000
+  # Env steps (from the start of training, prefill included) during which only the critics
+  # learn: the policy and temperatures keep their initial values. For a warm start
+  # (`impjax train --init-from`), whose fresh replay holds only the prefill's transitions: a
+  # Wipe policy at 68 % fell to 20 % in 8k env steps of full updates on them (session 30).
+  policy_delay_env_steps: int = 0
   # Deterministic eval (and checkpoint) cadence in env steps (rounded to whole epochs).
   eval_every_env_steps: int = 10_240
 
@@ -114,6 +119,7 @@ CHECKS: dict[str, v.Kind] = {
   "target_entropy_p": v.optional(v.FINITE),
   "init_target_entropy_p": v.FINITE,
   "entropy_schedule_env_steps": v.NON_NEGATIVE_INT,
+  "policy_delay_env_steps": v.NON_NEGATIVE_INT,
   "eval_every_env_steps": v.POSITIVE_INT,
   "q_layer_norm": v.BOOL,
 }

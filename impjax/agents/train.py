@@ -224,6 +224,21 @@ def _apply_gradients(
   )
 
 
+def _hold_policy(new: LearnerState, old: LearnerState, hold: jax.Array) -> LearnerState:
+  """`new` with the policy, temperatures and their optimiser states of `old` where `hold`
+  (`policy_delay_env_steps`: the critics learn alone)."""
+
+  def keep(a: Any, b: Any) -> Any:
+    return jax.tree.map(lambda x, y: jnp.where(hold, y, x), a, b)
+
+  return new.replace(
+    policy_params=keep(new.policy_params, old.policy_params),
+    policy_optimizer_state=keep(new.policy_optimizer_state, old.policy_optimizer_state),
+    log_alpha=keep(new.log_alpha, old.log_alpha),
+    alpha_optimizer_state=keep(new.alpha_optimizer_state, old.alpha_optimizer_state),
+  )
+
+
 def make_sgd_step(
   networks: networks_lib.HybridSACNetworks,
   config: SACConfig,
@@ -232,7 +247,7 @@ def make_sgd_step(
   """`sgd_step(learner, transitions, key, env_steps) -> (learner, metrics)`.
 
   `env_steps` (env steps since the start of training, prefill included) drives the entropy
-  target schedule.
+  target schedule and `policy_delay_env_steps`.
 
   `transitions` is this device's share of the global batch and `key` is the same on every
   device: row i of device d uses `fold_in(key, d * local_batch + i)`, so a split batch sees
@@ -292,6 +307,8 @@ def make_sgd_step(
     new_learner = _apply_gradients(
       optimizers, config, learner, (policy_grads, q_grads, alpha_grads), pmean
     )
+    if config.policy_delay_env_steps > 0:
+      new_learner = _hold_policy(new_learner, learner, env_steps < config.policy_delay_env_steps)
     metrics = {
       "actor_loss": a_loss,
       "critic_loss": c_loss,
