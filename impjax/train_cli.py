@@ -158,8 +158,10 @@ def add_init_arguments(p: argparse.ArgumentParser) -> None:
     default=None,
     metavar="RUN",
     help="start a new run from the policy, critics and temperatures of the run folder RUN "
-    "(same task and method; fresh optimiser states, replay and env-step count): to train on "
-    "past a run's budget on another machine or session, or with other --env/--sac settings",
+    "(same task and method; fresh optimiser states, replay and env-step count), e.g. with "
+    "other --env/--sac settings. Not a resume: the critics refit to a replay that holds only "
+    "the new run's transitions, and a learnt policy loses success at first (--resume keeps "
+    "the replay)",
   )
   p.add_argument(
     "--init-epoch",

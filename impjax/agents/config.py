@@ -57,9 +57,10 @@ class SACConfig:
   # policy has put grasp/push/door rewards in the replay on every task.
   entropy_schedule_env_steps: int = 60_000
   # Env steps (from the start of training, prefill included) during which only the critics
-  # learn: the policy and temperatures keep their initial values. For a warm start
-  # (`impjax train --init-from`), whose fresh replay holds only the prefill's transitions: a
-  # Wipe policy at 68 % fell to 20 % in 8k env steps of full updates on them (session 30).
+  # learn: the policy and temperatures keep their initial values. Meant for a warm start
+  # (`impjax train --init-from`), whose fresh replay holds only the new run's transitions (a
+  # Wipe policy at 68 % fell to 20 % in 8.5k env steps of full updates, 42 % at 16.5k); held
+  # for the first 8,192 env steps it still ended at 23 % at 16.5k (session 30): not a fix.
   policy_delay_env_steps: int = 0
   # Deterministic eval (and checkpoint) cadence in env steps (rounded to whole epochs).
   eval_every_env_steps: int = 10_240
