@@ -101,7 +101,10 @@
 #                  IMP-HRL with `coupling_tax` (whether the policy that idles at a keypoint for
 #                  the bonus moves on to the can once the bonus is gone). Two processes, curve
 #                  evals every 262,144 env steps; env steps count from 0 again (config.json's
-#                  init_from has the source's 2.0M / 1.9M).
+#                  init_from has the source's 2.0M / 1.9M). On the CPU a warm start from params
+#                  alone cost a Wipe policy success at first (68 % -> 20-42 % in 8-16k env
+#                  steps, session 30): read the first evals as a dip, and pass CKPT_RUN to the
+#                  last long-wait so that the next session resumes exactly instead.
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -112,7 +115,9 @@
 #                  default, and its Lift/Door replicas beside today's. Six processes.
 #   long-wait      (the next calls, within the machine's 30 s warm window) wait up to WAIT s
 #                  or until the long runs are done, then tar a snapshot; the last one (the runs
-#                  done) adds each run's latest params as RUN-params.tgz.
+#                  done) adds each run's latest params as RUN-params.tgz, and with CKPT_RUN=NAME
+#                  that run's folder with its latest full-state checkpoint in 15 MiB parts
+#                  (NAME-ckpt.tgz.part-*), so that a later session can --resume it exactly.
 #   lift-tax-quick Lift IMP-HRL at 1,024 envs (`massive` preset, seed 0) with `coupling_tax` beside
 #                  the default coupling (long_train: two processes, QUICK_LIMIT s each, default
 #                  220, no stop rule, env steps to 90 % from the curve; then 100 episodes each):
@@ -344,6 +349,16 @@ case $PIECE in
         s=$(ls "$d/params" | sort -n | tail -1)
         tar -C $W -czf "$OUT/$(basename "$d")-params.tgz" "${d#$W/}/params/$s"
       done
+      # CKPT_RUN=NAME: that run's whole folder but tb/ and best/ (latest full-state checkpoint:
+      # replay, optimisers, envs) in parts of 15 MiB, for an exact --resume in a later session
+      # (`cat NAME-ckpt.tgz.part-* | tar -xz`; a warm start from params alone loses success at
+      # first, docs/results.md "Session 30").
+      if [ -n "${CKPT_RUN:-}" ] && [ -d "$W/$CKPT_RUN/checkpoints" ]; then
+        older=$(ls "$W/$CKPT_RUN/checkpoints" | sort -n | head -n -1)
+        tar -C $W -cz --exclude=tb --exclude=best $(for n in $older; do
+          echo "--exclude=$CKPT_RUN/checkpoints/$n"; done) "$CKPT_RUN" |
+          split -b 15m - "$OUT/$CKPT_RUN-ckpt.tgz.part-"
+      fi
     fi ;;
   lift-tax-quick)  # long_train's runs, short: the whole QUICK_LIMIT each, then 100 episodes
     LONG_LIMIT=${QUICK_LIMIT:-220}
