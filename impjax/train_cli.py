@@ -160,8 +160,8 @@ def add_init_arguments(p: argparse.ArgumentParser) -> None:
     help="start a new run from the policy, critics and temperatures of the run folder RUN "
     "(same task and method; fresh optimiser states, replay and env-step count), e.g. with "
     "other --env/--sac settings. Not a resume: the critics refit to a replay that holds only "
-    "the new run's transitions, and a learnt policy loses success at first (--resume keeps "
-    "the replay)",
+    "the new run's transitions, and a learnt policy loses success at first unless --sac "
+    "prefill_env_steps fills it with a few thousand of them first (--resume keeps the replay)",
   )
   p.add_argument(
     "--init-epoch",
