@@ -60,7 +60,8 @@ class SACConfig:
   # learn: the policy and temperatures keep their initial values. Meant for a warm start
   # (`impjax train --init-from`), whose fresh replay holds only the new run's transitions (a
   # Wipe policy at 68 % fell to 20 % in 8.5k env steps of full updates, 42 % at 16.5k); held
-  # for the first 8,192 env steps it still ended at 23 % at 16.5k (session 30): not a fix.
+  # for the first 8,192 env steps it still ended at 23 % at 16.5k (session 30): not a fix; a
+  # prefill of 24,576 env steps (`prefill_env_steps`) kept 58 %.
   policy_delay_env_steps: int = 0
   # Deterministic eval (and checkpoint) cadence in env steps (rounded to whole epochs).
   eval_every_env_steps: int = 10_240
