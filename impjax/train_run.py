@@ -14,12 +14,12 @@ import sys
 import time
 from typing import Any
 
-from impjax import run_logging
 from impjax import validation as v
 from impjax.run_logging import (
   BestEval,
   LazyRunLogger,
   best_success,
+  logged_rows,
   supersede_rows,
   walltime_at,
 )
@@ -128,7 +128,7 @@ def init_source(run_dir: str, epoch: int | None, run_cfg: dict) -> dict:
         f"{run_cfg[key]}: warm-start from a run of the same task and method"
       )
   step = latest if epoch is None else epoch
-  rows = [r for r in run_logging.logged_rows(run_dir) if r.get("training/epoch") == step]
+  rows = [r for r in logged_rows(run_dir) if r.get("training/epoch") == step]
   return {
     "run": os.path.abspath(run_dir),
     "epoch": step,
