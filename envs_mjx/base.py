@@ -85,6 +85,10 @@ class TaskConfig:
   # (docs/results.md "Session 22"). At w = 0.3 a placed call at K_max pays 15 w tanh(1) = 3.4.
   # The bonus box (coupling_box_scale, coupling_box_decay) has nothing to shape then: an error.
   coupling_tax: bool = False
+  # The tax's weight on placed calls (None: coupling_weight, which the unscored term keeps): at
+  # 0.1 a placed call at K_max pays 15 * 0.1 * tanh(1) = 1.1 over MAPLE's penalty, 7.6 % of its
+  # 15 points (SPEC (b)'s "small fraction"; at 0.3: 3.4, 23 %). Only with coupling_tax.
+  coupling_tax_weight: float | None = None
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
   # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
@@ -146,6 +150,11 @@ class TaskConfig:
         "coupling_box_scale / coupling_box_decay shape the compliance bonus, which coupling_tax "
         "replaces: drop them or turn coupling_tax off"
       )
+    if self.coupling_tax_weight is not None and not self.coupling_tax:
+      raise ValueError(
+        "coupling_tax_weight is the weight of coupling_tax, which is off: turn coupling_tax on "
+        "or drop coupling_tax_weight"
+      )
     if self.coupling_tax and self.coupling_unscored_bonus:
       # The tax already prices an unscored call as a placed one at a_pos = 1; the bonus would pay
       # it the default's compliance bonus that the tax takes from placed calls.
@@ -180,6 +189,7 @@ TASK_CHECKS: dict[str, v.Kind] = {
   "couple_unscored": v.BOOL,
   "coupling_unscored_bonus": v.BOOL,
   "coupling_tax": v.BOOL,
+  "coupling_tax_weight": v.optional(v.PROBABILITY),
   "coupling_box_scale": v.UNIT_OPEN_CLOSED,
   "coupling_box_decay": v.optional(v.NON_NEGATIVE),
   "stain_tau": v.BOOL,
@@ -524,7 +534,8 @@ class PandaPrimitiveEnv:
         stiffness, ctrl.k_min, ctrl.k_max, cfg.stiffness_aff_scale
       )
       if cfg.coupling_tax:
-        a = affordance.taxed_affordance(a_pos, a_k, cfg.coupling_weight)
+        tax_w = cfg.coupling_weight if cfg.coupling_tax_weight is None else cfg.coupling_tax_weight
+        a = affordance.taxed_affordance(a_pos, a_k, tax_w)
       else:
         a_bonus = None  # MAPLE's box for the bonus too
         if cfg.coupling_box_scale != 1.0 or cfg.coupling_box_decay is not None:

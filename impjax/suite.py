@@ -362,7 +362,8 @@ def grasp_label(cfg: dict[str, Any]) -> str:
 
 
 def coupling_label(cfg: dict[str, Any]) -> str:
-  """'w 0.3, unscored too' / 'w 0.1' (', tax on placed' with `coupling_tax`, ', unscored
+  """'w 0.3, unscored too' / 'w 0.1' (', tax on placed' with `coupling_tax`, '... w 0.1' with
+  its own `coupling_tax_weight`, ', unscored
   bonus' with `coupling_unscored_bonus`, ', bonus box x0.5' where `coupling_box_scale` is not 1):
   the stiffness coupling a run's config.json says it
   trained with (records before it was recorded: w = 0.1, scored primitives only); 'none' for
@@ -376,7 +377,8 @@ def coupling_label(cfg: dict[str, Any]) -> str:
     return "n/a"
   label = f"w {env['coupling_weight']:g}" + (", unscored too" if env["couple_unscored"] else "")
   if env.get("coupling_tax"):
-    label += ", tax on placed"
+    tax_w = env.get("coupling_tax_weight")
+    label += ", tax on placed" + ("" if tax_w is None else f" w {tax_w:g}")
   if env.get("coupling_unscored_bonus"):
     label += ", unscored bonus"
   scale, decay = env.get("coupling_box_scale", 1.0), env.get("coupling_box_decay")

@@ -130,6 +130,11 @@ def test_run_suite_skips_finished_runs_and_exports(tmp_path, monkeypatch, capsys
   ):
     cfg = {"task": "door", "method": "imp-hrl", "env_overrides": {**variant, key: True}}
     assert suite.coupling_label(cfg) == f"w 0.3, unscored too, {words}"
+  small = {**variant, "coupling_tax": True, "coupling_tax_weight": 0.1}
+  assert (
+    suite.coupling_label({"task": "door", "method": "imp-hrl", "env_overrides": small})
+    == "w 0.3, unscored too, tax on placed w 0.1"
+  )
   assert (
     suite.coupling_label({"task": "door", "method": "maple", "env_overrides": variant}) == "none"
   )

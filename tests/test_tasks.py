@@ -551,6 +551,11 @@ def test_coupling_tax_prices_stiffness_alike_on_every_primitive():
   for name in ("atomic", "reach_osc", "open"):
     for k in (soft, stiff):
       assert aff(tax, name, k) == pytest.approx(aff(h.env, name, k), abs=1e-6)
+  # Its own weight on placed calls; the unscored term keeps coupling_weight's 0.3.
+  small = envs_mjx.make("door", coupling_tax=True, coupling_tax_weight=0.1)
+  assert aff(small, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
+  assert aff(small, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.1 * np.tanh(1.0)), rel=1e-5)
+  assert aff(small, "reach_osc", stiff) == pytest.approx(aff(h.env, "reach_osc", stiff), abs=1e-6)
 
 
 def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
