@@ -99,7 +99,8 @@
 #                  fresh replay, the entropy schedule off (its high-entropy phase is behind
 #                  them): MAPLE as it was (it grasped the can from 1.64M env steps, 2 % at 2M),
 #                  IMP-HRL with `coupling_tax` (whether the policy that idles at a keypoint for
-#                  the bonus moves on to the can once the bonus is gone). Two processes, curve
+#                  the bonus moves on to the can once the bonus is gone; TAX_W=0.1 sets the
+#                  tax's own weight on placed calls, `coupling_tax_weight`). Two processes, curve
 #                  evals every 262,144 env steps; env steps count from 0 again (config.json's
 #                  init_from has the source's 2.0M / 1.9M). On the CPU a warm start from params
 #                  alone cost a Wipe policy success at first (68 % -> 20-42 % in 8-16k env
@@ -273,7 +274,9 @@ case $PIECE in
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
       --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
     long_train cleanup maple -ent08-cont --init-from ${INIT_DIR:-.init}/cleanup-maple-s0-ent08 &
-    long_train cleanup imp-hrl -ent08-tax-cont --env coupling_tax=true \
+    # TAX_W=0.1: the tax's own weight on placed calls (coupling_tax_weight, session 31).
+    long_train cleanup imp-hrl -ent08-tax${TAX_W:+$TAX_W}-cont --env coupling_tax=true \
+      ${TAX_W:+--env coupling_tax_weight=$TAX_W} \
       --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
