@@ -7,7 +7,9 @@ stiffness ``k_hat`` in [0, 1] (every axis at ``K = K_min + k_hat (K_max - K_min)
 whatever the stiffness; inside the box (distance <= tau) compliance earns a bonus of up to ``w``.
 With ``--couple-unscored`` (the task default's ``couple_unscored``) a second panel draws the
 term of the primitives no keypoint scores (atomic, the gripper, Door's reach), ``1 - w (1 - a_K)``,
-as the reward penalty ``15 (1 - a)`` beside the placed primitives' over the stiffness.
+as the reward penalty ``15 (1 - a)`` beside the placed primitives' over the stiffness. With
+``--tax-weight W`` the placed term is the tax (``coupling_tax`` with ``coupling_tax_weight`` W),
+``a_pos (1 - W (1 - a_K))``, never above MAPLE's ``a_pos``.
 
 ``python -m experiments.affordance_heatmap --out FILE.png``
 """
@@ -42,12 +44,14 @@ def coupling_grid(
   k_min: float = 10.0,
   k_max: float = 300.0,
   direction: tuple[float, float, float] = (1.0, 0.0, 0.0),
+  tax_weight: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   """``(distance (num,), k_hat (num,), affordance (num_k_hat, num_distance))``.
 
   ``tau`` is MAPLE's base box half-width (``aff_threshold = 0.06``) and ``pos_scale`` its tanh
   scale (10); ``stiff_scale``, ``weight`` are ``lambda_K = 1`` and the default ``w = 0.3``. The
   distance runs along ``direction`` (unit vector): the L1 box excess differs by direction.
+  ``tax_weight``: the placed term is ``a_pos (1 - tax_weight (1 - a_K))`` (`coupling_tax`).
   """
   dist = jnp.linspace(0.0, max_distance, num)
   k_hat = jnp.linspace(0.0, 1.0, num)
@@ -59,6 +63,8 @@ def coupling_grid(
   def one(d, kh):
     a_pos = affordance.position_affordance(d * u, keypoints, mask, tau, pos_scale)
     a_k = _stiffness_affordance_at(kh, k_min, k_max, stiff_scale)
+    if tax_weight is not None:
+      return affordance.taxed_affordance(a_pos, a_k, tax_weight)
     return affordance.coupled_affordance(a_pos, a_k, weight)
 
   grid = jax.vmap(lambda kh: jax.vmap(lambda d: one(d, kh))(dist))(k_hat)
@@ -116,18 +122,25 @@ def plot_coupling_heatmap(
   ax.set_xlabel("distance to keypoint (m)")
   ax.set_ylabel(r"normalised stiffness $\hat k$")
   weight = grid_kwargs.get("weight", affordance.COUPLING_WEIGHT)
-  ax.set_title(f"coupled affordance $a_{{pos}}(1 + w\\,a_K)$, w = {weight:g}")
+  tax_w = grid_kwargs.get("tax_weight")
+  placed = "1 + w\\,a_K" if tax_w is None else f"1 - {tax_w:g}(1 - a_K)"
+  if tax_w is None:
+    ax.set_title(f"coupled affordance $a_{{pos}}({placed})$, w = {weight:g}")
+  else:
+    ax.set_title(f"taxed affordance $a_{{pos}}({placed})$")
   fig.colorbar(im, ax=ax, label="affordance")
   if couple_unscored:
     k_hat_u, a_u = unscored_curve(weight=weight)
     ax_u.plot(
       k_hat_u, 15.0 * (1.0 - a_u), label="no keypoint (atomic, gripper, reach): $1 - w(1 - a_K)$"
     )
-    ax_u.plot(k_hat, 15.0 * (1.0 - grid[:, 0]), label="placed, at the keypoint: $1 + w\\,a_K$")
+    ax_u.plot(k_hat, 15.0 * (1.0 - grid[:, 0]), label=f"placed, at the keypoint: ${placed}$")
     ax_u.axhline(0.0, color="k", lw=0.5)
     ax_u.set_xlabel(r"normalised stiffness $\hat k$")
     ax_u.set_ylabel("reward penalty $15(1 - a)$ a call")
-    ax_u.set_title(f"penalty over stiffness, w = {weight:g}")
+    ax_u.set_title(
+      f"penalty over stiffness, w = {weight:g}" + ("" if tax_w is None else " unscored")
+    )
     ax_u.legend(loc="upper left", fontsize=8)
   fig.tight_layout()
   fig.savefig(out_path, dpi=120)
@@ -146,6 +159,12 @@ def main(argv: list[str] | None = None) -> int:
   )
   parser.add_argument("--max-distance", type=float, default=0.3, help="m")
   parser.add_argument(
+    "--tax-weight",
+    type=float,
+    default=None,
+    help="draw the placed term as the tax a_pos (1 - W (1 - a_K)) (coupling_tax) with weight W",
+  )
+  parser.add_argument(
     "--couple-unscored",
     action=argparse.BooleanOptionalAction,
     default=envs_mjx.default_config("lift").couple_unscored,
@@ -158,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     tau=args.tau,
     weight=args.weight,
     max_distance=args.max_distance,
+    tax_weight=args.tax_weight,
   )
   print(f"wrote {path}")
   return 0

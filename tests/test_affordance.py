@@ -151,6 +151,17 @@ def test_heatmap_grid_values():
   assert np.all(np.diff(grid, axis=0) <= 1e-7)  # stiffer never scores higher
 
 
+def test_heatmap_grid_with_the_tax():
+  """``tax_weight``: the placed term a_pos (1 - W (1 - a_K)): MAPLE's a_pos at K_min, 15 W tanh 1
+  below it at K_max inside the box (1.14 a call at W = 0.1)."""
+  dist, k_hat, grid = affordance_heatmap.coupling_grid(num=31, tau=0.06, tax_weight=0.1)
+  assert grid[0, 0] == pytest.approx(1.0)
+  assert 15 * (1 - grid[-1, 0]) == pytest.approx(15 * 0.1 * math.tanh(1.0), abs=1e-5)
+  a_far = 1 - math.tanh(2.4)
+  assert grid[0, -1] == pytest.approx(a_far, abs=1e-6)
+  assert np.all(grid <= 1.0 + 1e-7) and np.all(np.diff(grid, axis=0) <= 1e-7)
+
+
 def test_heatmap_script_writes_png(tmp_path):
   out = tmp_path / "fig" / "coupling.png"
   assert affordance_heatmap.main(["--out", str(out)]) == 0
@@ -166,6 +177,11 @@ def test_heatmap_unscored_panel_values(tmp_path):
   out = tmp_path / "both.png"
   assert affordance_heatmap.main(["--out", str(out), "--couple-unscored", "--weight", "0.3"]) == 0
   assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  taxed = tmp_path / "tax.png"
+  assert (
+    affordance_heatmap.main(["--out", str(taxed), "--couple-unscored", "--tax-weight", "0.1"]) == 0
+  )
+  assert taxed.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_coupling_box_scale_pays_compliance_only_near_the_keypoint():
