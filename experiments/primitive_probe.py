@@ -27,10 +27,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import envs_mjx
 from impjax import (
   _xla_flags,  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
   affordance,
   checkpoint,
+  cli_args,
 )
 from impjax.agents import networks as networks_lib
 from impjax.primitives import POSITION_PARAM_DIM, PRIMITIVE_NAMES
@@ -99,9 +101,25 @@ def _stage_fractions(env, states) -> dict[str, float]:
 
 
 def probe(
-  run_dir: str, prefix_calls: int, num_envs: int, seed: int, script_calls: tuple[int, ...] = ()
+  run_dir: str,
+  prefix_calls: int,
+  num_envs: int,
+  seed: int,
+  script_calls: tuple[int, ...] = (),
+  env_overrides: dict | None = None,
 ) -> dict:
+  """The probe's record (see the module doc). ``env_overrides`` rebuild the run's env with these
+  settings over the recorded ones (e.g. another stiffness coupling): the same policy, critics and
+  resets, each call's reward scored as that env scores it."""
   run = checkpoint.load_params(run_dir)
+  if env_overrides:
+    recorded = checkpoint.recorded_env_overrides(run.config)
+    env = envs_mjx.make(
+      run.config["task"], method=run.config["method"], **{**recorded, **env_overrides}
+    )
+    if env.observation_size != run.env.observation_size:
+      raise SystemExit(f"--env {env_overrides}: the observation changes; the policy cannot read it")
+    run = run._replace(env=env)
   env = run.env
   if run.params.q is None:
     raise SystemExit(f"{run_dir}: its params/ hold no critics (a policy-only record)")
@@ -153,6 +171,7 @@ def probe(
     "seed": seed,
     "prefix_calls": prefix_calls,
     "script_calls": list(script_calls),
+    "env_overrides": dict(env_overrides or {}),
     "prefix_primitives": [_counts(p) for p in prefix],
     "stages_at_decision": _stage_fractions(env, states),
     "candidates": rows,
@@ -188,7 +207,18 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--num-envs", type=int, default=32)
   parser.add_argument("--seed", type=int, default=12345)
   parser.add_argument("--json", default=None, help="also write the result here")
+  parser.add_argument(
+    "--env",
+    action="append",
+    default=[],
+    metavar="KEY=VALUE",
+    help="score the calls with this env setting over the run's (e.g. coupling_tax=true)",
+  )
   args = parser.parse_args(argv)
+  try:
+    env_overrides = cli_args.parse_overrides(args.env, "env")
+  except ValueError as e:
+    parser.error(str(e))
   if args.prefix_calls < 0 or args.num_envs < 1:
     parser.error("--prefix-calls must be >= 0 and --num-envs >= 1")
   try:
@@ -199,11 +229,18 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint.check_run(args.run_dir)
   except (FileNotFoundError, ValueError) as e:
     parser.error(str(e))
-  result = probe(args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls)
+  try:
+    result = probe(
+      args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls, env_overrides
+    )
+  except (TypeError, ValueError) as e:  # an unknown or invalid --env setting
+    parser.error(f"--env: {e}")
   prefix = ", ".join(str(p) for p in result["prefix_primitives"]) or "none"
   print(f"{args.run_dir} (params of epoch {result['params_epoch']}), {args.num_envs} episodes")
   print(f"prefix calls (policy, then script): {prefix}")
   print(f"stages at the decision: {result['stages_at_decision']}")
+  if env_overrides:
+    print(f"calls scored with --env {env_overrides}")
   print(format_table(result))
   if args.json:
     checkpoint.write_json(args.json, result)

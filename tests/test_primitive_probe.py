@@ -51,6 +51,27 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   assert table.count("\n") == len(rows) + 1 and "| policy grasp |" in table
 
 
+def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
+  """``env_overrides``: the same resets and calls, the reward scored by the other env. The
+  scripted grasp (K 300, 300, 300, 150) keeps its task part and, under the tax with weight 0.1,
+  pays 15 * 0.1 (1 - a_K) a_pos in place of the default's bonus 15 * 0.3 a_K a_pos."""
+  taxed = primitive_probe.probe(
+    LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345,
+    env_overrides={"coupling_tax": True, "coupling_tax_weight": 0.1},
+  )  # fmt: skip
+  assert taxed["env_overrides"] == {"coupling_tax": True, "coupling_tax_weight": 0.1}
+  before = {r["candidate"]: r for r in lift_probe["candidates"]}["script 0 grasp"]
+  after = {r["candidate"]: r for r in taxed["candidates"]}["script 0 grasp"]
+  assert after["stages_after"] == before["stages_after"]
+  task_part = before["reward"] - before["affordance_term"]
+  assert after["reward"] - after["affordance_term"] == pytest.approx(task_part, abs=1e-4)
+  k_hat = ((300 - 10) / 290 * 3 + (150 - 10) / 290) / 4
+  a_k = 1 - math.tanh(k_hat)
+  a_pos = before["affordance_term"] / (15 * 0.3 * a_k)
+  assert 0.0 < a_pos <= 1.0 + 1e-5
+  assert after["affordance_term"] == pytest.approx(-15 * 0.1 * (1 - a_k) * a_pos, abs=1e-4)
+
+
 def test_probe_rejects_a_script_call_the_task_does_not_have():
   with pytest.raises(SystemExit, match=r"calls 0\.\.2, got \[5\]"):
     primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=1, seed=0, script_calls=(5,))
@@ -62,6 +83,7 @@ def test_probe_cli_says_in_one_line_what_is_wrong_with_its_input(tmp_path, capsy
     ([str(tmp_path)], "not a run folder"),
     ([LIFT_RECORD, "--script-calls", "0,x"], "comma-separated integers"),
     ([LIFT_RECORD, "--prefix-calls", "-1"], "--prefix-calls must be >= 0"),
+    ([LIFT_RECORD, "--env", "coupling"], "is not KEY=VALUE"),
   ):
     with pytest.raises(SystemExit) as e:
       primitive_probe.main(argv)
