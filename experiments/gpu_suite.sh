@@ -100,7 +100,9 @@
 #                  them): MAPLE as it was (it grasped the can from 1.64M env steps, 2 % at 2M),
 #                  IMP-HRL with `coupling_tax` (whether the policy that idles at a keypoint for
 #                  the bonus moves on to the can once the bonus is gone; TAX_W=0.1 sets the
-#                  tax's own weight on placed calls, `coupling_tax_weight`). Two processes, curve
+#                  tax's own weight on placed calls, `coupling_tax_weight`: pass it, since at
+#                  w 0.3 the stiff grasp that holds the can pays less than the idle reach, 3.12
+#                  against 3.31, and at 0.1 1.6 more, docs/data/cpu-2026-12-23/cleanup-probe-tax/). Two processes, curve
 #                  evals every 262,144 env steps; env steps count from 0 again (config.json's
 #                  init_from has the source's 2.0M / 1.9M). On the CPU a warm start from params
 #                  alone cost a Wipe policy success at first (68 % -> 20-42 % in 8-16k env
