@@ -114,9 +114,12 @@ def probe(
   run = checkpoint.load_params(run_dir)
   if env_overrides:
     recorded = checkpoint.recorded_env_overrides(run.config)
-    env = envs_mjx.make(
-      run.config["task"], method=run.config["method"], **{**recorded, **env_overrides}
-    )
+    try:  # an unknown option or a value TaskConfig refuses, in one line
+      env = envs_mjx.make(
+        run.config["task"], method=run.config["method"], **{**recorded, **env_overrides}
+      )
+    except ValueError as e:
+      raise SystemExit(f"--env: {e}") from None
     if env.observation_size != run.env.observation_size:
       raise SystemExit(f"--env {env_overrides}: the observation changes; the policy cannot read it")
     run = run._replace(env=env)
@@ -229,12 +232,9 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint.check_run(args.run_dir)
   except (FileNotFoundError, ValueError) as e:
     parser.error(str(e))
-  try:
-    result = probe(
-      args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls, env_overrides
-    )
-  except (TypeError, ValueError) as e:  # an unknown or invalid --env setting
-    parser.error(f"--env: {e}")
+  result = probe(
+    args.run_dir, args.prefix_calls, args.num_envs, args.seed, script_calls, env_overrides
+  )
   prefix = ", ".join(str(p) for p in result["prefix_primitives"]) or "none"
   print(f"{args.run_dir} (params of epoch {result['params_epoch']}), {args.num_envs} episodes")
   print(f"prefix calls (policy, then script): {prefix}")

@@ -72,6 +72,15 @@ def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
   assert after["affordance_term"] == pytest.approx(-15 * 0.1 * (1 - a_k) * a_pos, abs=1e-4)
 
 
+def test_probe_says_in_one_line_which_env_setting_it_cannot_use():
+  for overrides, message in (
+    ({"coupling_tx": True}, "--env: unknown env option 'coupling_tx'"),
+    ({"coupling_tax_weight": 0.1}, "--env: coupling_tax_weight is the weight of coupling_tax"),
+  ):
+    with pytest.raises(SystemExit, match=message):
+      primitive_probe.probe(LIFT_RECORD, 0, num_envs=1, seed=0, env_overrides=overrides)
+
+
 def test_probe_rejects_a_script_call_the_task_does_not_have():
   with pytest.raises(SystemExit, match=r"calls 0\.\.2, got \[5\]"):
     primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=1, seed=0, script_calls=(5,))
