@@ -108,6 +108,8 @@
 #                  alone cost a Wipe policy success at first (68 % -> 20-42 % in 8-16k env
 #                  steps, session 30): read the first evals as a dip, and pass CKPT_RUN to the
 #                  last long-wait so that the next session resumes exactly instead.
+#                  LONG_PIECE=cleanup-control-bg: its IMP-HRL run at the default coupling alone
+#                  (the control for the tax; one process).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -279,6 +281,13 @@ case $PIECE in
     # TAX_W=0.1: the tax's own weight on placed calls (coupling_tax_weight, session 31).
     long_train cleanup imp-hrl -ent08-tax${TAX_W:+$TAX_W}-cont --env coupling_tax=true \
       ${TAX_W:+--env coupling_tax_weight=$TAX_W} \
+      --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
+    detached_done ;;
+  cleanup-control-bg)  # LONG_PIECE=cleanup-control-bg: cleanup-continue-bg's IMP-HRL run at the
+    # default coupling (no tax), the control for its tax w 0.1 (session 32: 95 % on 100 episodes)
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
+      --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
+    long_train cleanup imp-hrl -ent08-default-cont \
       --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
