@@ -16,7 +16,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -242,10 +241,9 @@ def _tripwire(*args, **kwargs):
   raise Tripwire("validation let a bad value through to envs_mjx.make")
 
 
-def _call(argv: list[str]) -> tuple[int, str, float]:
-  """`impjax ARGV` in this process: (exit status, stderr, seconds)."""
+def _call(argv: list[str]) -> tuple[int, str]:
+  """`impjax ARGV` in this process: (exit status, stderr)."""
   err, saved_argv = io.StringIO(), sys.argv
-  t = time.perf_counter()
   try:
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
       try:
@@ -254,7 +252,7 @@ def _call(argv: list[str]) -> tuple[int, str, float]:
         rc = e.code
   finally:
     sys.argv = saved_argv
-  return rc, err.getvalue(), time.perf_counter() - t
+  return rc, err.getvalue()
 
 
 def _encode(value) -> str:
@@ -275,7 +273,7 @@ def _assert_refused(argv: list[str], mentions: str) -> None:
     cwd = os.getcwd()
     os.chdir(tmp)  # default run folders (runs/...) would land here
     try:
-      rc, err, seconds = _call(argv)
+      rc, err = _call(argv)
       left = os.listdir(tmp)
     finally:
       os.chdir(cwd)
@@ -284,8 +282,9 @@ def _assert_refused(argv: list[str], mentions: str) -> None:
   assert len(lines) == 1 and "Traceback" not in err, (argv, err)
   assert lines[0].startswith(f"impjax {argv[0]}: error: "), (argv, err)
   assert mentions.replace("-", "_") in lines[0].replace("-", "_"), (argv, err)
+  # Refused before the env is built (the tripwire) and before a run folder is written; no
+  # wall-clock bound: a loaded CI machine took 4.2 s once (speed belongs in benchmarks).
   assert left == [], (argv, left)
-  assert seconds < 3.0, (argv, seconds)
 
 
 def _case_id(case) -> str:
@@ -296,7 +295,7 @@ def _case_id(case) -> str:
 @pytest.mark.parametrize("case", CASES, ids=[_case_id(c) for c in CASES])
 @settings(
   max_examples=12,
-  deadline=5000,
+  deadline=None,  # no wall-clock bound: a loaded machine is slow, not wrong
   suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
 @given(data=st.data())
@@ -339,14 +338,14 @@ def test_eval_and_render_on_a_run_without_params(tmp_path):
   run = tmp_path / "run"
   checkpoint.write_config(str(run), {"task": "lift", "method": "imp-hrl", "sac": {}})
   for argv in (["eval", str(run)], ["render", "--policy", str(run)]):
-    rc, err, _ = _call(argv)
+    rc, err = _call(argv)
     assert rc == 2 and "has no saved parameters yet" in err and len(err.strip().splitlines()) == 1
-  rc, err, _ = _call(["eval", str(run), "--best"])
+  rc, err = _call(["eval", str(run), "--best"])
   assert rc == 2 and "no best parameters yet" in err
   (run / "config.json").write_text("{not json")
-  rc, err, _ = _call(["eval", str(run)])
+  rc, err = _call(["eval", str(run)])
   assert rc == 2 and "config.json is not valid JSON" in err
-  rc, err, _ = _call(["eval", str(tmp_path)])
+  rc, err = _call(["eval", str(tmp_path)])
   assert rc == 2 and "is not a run folder (no config.json)" in err
 
 
@@ -359,7 +358,6 @@ def test_eval_and_render_on_a_run_without_params(tmp_path):
   ],
 )
 def test_real_command_line(tmp_path, argv, message):
-  t = time.perf_counter()
   out = subprocess.run(
     [sys.executable, "-m", "impjax.cli", *argv],
     capture_output=True,
@@ -369,5 +367,4 @@ def test_real_command_line(tmp_path, argv, message):
   )
   assert out.returncode == 2
   assert out.stderr.strip().splitlines() == [f"impjax {argv[0]}: error: {message}"]
-  assert os.listdir(tmp_path) == []
-  assert time.perf_counter() - t < 60  # imports only; no compile
+  assert os.listdir(tmp_path) == []  # (the timeout only guards against a hang)
