@@ -110,6 +110,9 @@
 #                  last long-wait so that the next session resumes exactly instead.
 #                  LONG_PIECE=cleanup-control-bg: its IMP-HRL run at the default coupling alone
 #                  (the control for the tax; one process).
+#                  LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (`massive`, seed 0, three
+#                  processes): IMP-HRL at the defaults, with the tax at TAX_W (default 0.1) and
+#                  MAPLE; on the CPU the defaults' IMP-HRL is 71-83 % at 1-2M env steps (paper 86).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -335,6 +338,13 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -ubonus --env coupling_unscored_bonus=true &
     variant_replicas default "" ubonus "--env coupling_unscored_bonus=true" ;;
+  wipe-scale-bg)  # LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (never run at that size)
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    long_train wipe imp-hrl -massive &
+    long_train wipe imp-hrl -tax${TAX_W:-0.1}-massive --env coupling_tax=true \
+      --env coupling_tax_weight=${TAX_W:-0.1} &
+    long_train wipe maple -massive &
+    detached_done ;;
   wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -w01 --env coupling_weight=0.1 --env couple_unscored=false &
