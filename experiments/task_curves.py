@@ -133,6 +133,12 @@ def main(argv: list[str] | None = None) -> None:
   p.add_argument("runs", nargs="+", help="run folders (config.json and metrics.jsonl)")
   p.add_argument("--out", required=True, help="folder for success.png, stages.png, curves.json")
   args = p.parse_args(argv)
+  for r in args.runs:  # one line for a folder that is not a run, not a traceback
+    missing = [
+      f for f in ("config.json", "metrics.jsonl") if not os.path.isfile(os.path.join(r, f))
+    ]
+    if missing:
+      p.error(f"{r} is not a run folder (no {' or '.join(missing)})")
   curves = [run_curve(r, n) for r, n in zip(args.runs, run_names(args.runs), strict=True)]
   print(table([summarize(c) for c in curves]))
   for path in write(curves, args.out).values():

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from experiments import task_curves
 
 
@@ -70,3 +72,11 @@ def test_a_warm_started_run_counts_on_from_its_sources_env_steps(tmp_path):
   # A source without a recorded count (no metrics row at its epoch): no offset.
   bare = _run(tmp_path / "bare", "cleanup", "maple", ROWS, init_from={**init, "env_steps": None})
   assert task_curves.run_curve(bare)["env_steps"] == [1024, 1536, 2048]
+
+
+def test_a_folder_that_is_not_a_run_is_a_one_line_error(tmp_path, capsys):
+  with pytest.raises(SystemExit) as e:
+    task_curves.main([str(tmp_path), "--out", str(tmp_path / "out")])
+  err = capsys.readouterr().err.strip().splitlines()
+  assert e.value.code == 2 and "is not a run folder (no config.json or metrics.jsonl)" in err[-1]
+  assert not (tmp_path / "out").exists()
