@@ -277,21 +277,19 @@ case $PIECE in
     long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
     long_train cleanup imp-hrl -ent08-tax --sac target_entropy_factor_s=0.8 --env coupling_tax=true &
     detached_done ;;
-  cleanup-continue-bg)  # the detached job of LONG_PIECE=cleanup-continue-bg long-start
+  cleanup-continue-bg | cleanup-control-bg)  # the detached jobs of those LONG_PIECEs
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
       --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
-    long_train cleanup maple -ent08-cont --init-from ${INIT_DIR:-.init}/cleanup-maple-s0-ent08 &
-    # TAX_W=0.1: the tax's own weight on placed calls (coupling_tax_weight, session 31).
-    long_train cleanup imp-hrl -ent08-tax${TAX_W:+$TAX_W}-cont --env coupling_tax=true \
-      ${TAX_W:+--env coupling_tax_weight=$TAX_W} \
-      --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
-    detached_done ;;
-  cleanup-control-bg)  # LONG_PIECE=cleanup-control-bg: cleanup-continue-bg's IMP-HRL run at the
-    # default coupling (no tax), the control for its tax w 0.1 (session 32: 95 % on 100 episodes)
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
-      --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
-    long_train cleanup imp-hrl -ent08-default-cont \
-      --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
+    if [ "$PIECE" = cleanup-control-bg ]; then  # the tax's control: IMP-HRL, default coupling
+      long_train cleanup imp-hrl -ent08-default-cont \
+        --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
+    else
+      long_train cleanup maple -ent08-cont --init-from ${INIT_DIR:-.init}/cleanup-maple-s0-ent08 &
+      # TAX_W=0.1: the tax's own weight on placed calls (coupling_tax_weight, session 31).
+      long_train cleanup imp-hrl -ent08-tax${TAX_W:+$TAX_W}-cont --env coupling_tax=true \
+        ${TAX_W:+--env coupling_tax_weight=$TAX_W} \
+        --init-from ${INIT_DIR:-.init}/cleanup-imp-hrl-s0-ent08 &
+    fi
     detached_done ;;
   cleanup-bg)  # the detached job of LONG_PIECE=cleanup-bg long-start: Cleanup, both methods
     long_train cleanup imp-hrl &
