@@ -79,16 +79,19 @@ class TaskConfig:
   coupling_unscored_bonus: bool = False
   # Placed primitives pay the stiffness term as a tax, a_pos (1 - w (1 - a_K)), in place of the
   # bonus a_pos (1 + w a_K): with the unscored term (couple_unscored) every primitive then pays
-  # the same price for stiffness and none scores more for being scored. The bonus pays a
-  # placed call 15 w (4.5) more than an unscored one at any stiffness, and IMP-HRL's Wipe
-  # policies make no atomic call and learn ~3x later than the coupling-free case1
-  # (docs/results.md "Session 22"). At w = 0.3 a placed call at K_max pays 15 w tanh(1) = 3.4.
+  # a price for stiffness and none scores more for being scored. The bonus (coupling_tax off,
+  # the default until session 33) pays a placed call 15 w (4.5) more than an unscored one at
+  # any stiffness: IMP-HRL's Wipe policies made no atomic call and learnt ~3x later than the
+  # coupling-free case1 (docs/results.md "Session 22"), and at 1,024 envs on one H100 Wipe seed
+  # 0 ended at 49 % with the bonus, 92 % with the tax (session 33; Cleanup 82 / 95 %, Lift and
+  # Door as the bonus's, Door's force 148 N pooled against 67, MAPLE 225: docs/design.md).
   # The bonus box (coupling_box_scale, coupling_box_decay) has nothing to shape then: an error.
-  coupling_tax: bool = False
-  # The tax's weight on placed calls (None: coupling_weight, which the unscored term keeps): at
-  # 0.1 a placed call at K_max pays 15 * 0.1 * tanh(1) = 1.1 over MAPLE's penalty, 7.6 % of its
-  # 15 points (SPEC (b)'s "small fraction"; at 0.3: 3.4, 23 %). Only with coupling_tax.
-  coupling_tax_weight: float | None = None
+  coupling_tax: bool = True
+  # The tax's weight on placed calls (None: coupling_weight, which the unscored term keeps; the
+  # tax's records from before this was recorded): at 0.1 a placed call at K_max pays
+  # 15 * 0.1 * tanh(1) = 1.1 over MAPLE's penalty, 7.6 % of its 15 points (SPEC (b)'s "small
+  # fraction"; at 0.3: 3.4, 23 %). Unused with coupling_tax off (the bonus uses coupling_weight).
+  coupling_tax_weight: float | None = 0.1
   # The compliance bonus's keypoint box as a fraction of the position term's (tau): 1 pays it
   # in MAPLE's whole box; below 1 only nearer the keypoint (Lift: compliant grasps hold the
   # cube less far off its centre than MAPLE's 3 cm box allows, docs/results.md "Session 19").
@@ -148,19 +151,14 @@ class TaskConfig:
     ):
       raise ValueError(
         "coupling_box_scale / coupling_box_decay shape the compliance bonus, which coupling_tax "
-        "replaces: drop them or turn coupling_tax off"
-      )
-    if self.coupling_tax_weight is not None and not self.coupling_tax:
-      raise ValueError(
-        "coupling_tax_weight is the weight of coupling_tax, which is off: turn coupling_tax on "
-        "or drop coupling_tax_weight"
+        "replaces (on by default): drop them or turn coupling_tax off (--env coupling_tax=false)"
       )
     if self.coupling_tax and self.coupling_unscored_bonus:
       # The tax already prices an unscored call as a placed one at a_pos = 1; the bonus would pay
       # it the default's compliance bonus that the tax takes from placed calls.
       raise ValueError(
         "coupling_unscored_bonus scores unscored calls with the compliance bonus, which "
-        "coupling_tax removes: turn one of them off"
+        "coupling_tax removes (on by default): turn one of them off (--env coupling_tax=false)"
       )
     # Explicit integration of the impedance law is stable for sqrt(K_max) * sim_dt well below 1.
     k_max = self.controller.k_max

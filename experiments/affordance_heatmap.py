@@ -9,9 +9,10 @@ With ``--couple-unscored`` (the task default's ``couple_unscored``) a second pan
 term of the primitives no keypoint scores (atomic, the gripper, Door's reach), ``1 - w (1 - a_K)``,
 as the reward penalty ``15 (1 - a)`` beside the placed primitives' over the stiffness. With
 ``--tax-weight W`` the placed term is the tax (``coupling_tax`` with ``coupling_tax_weight`` W),
-``a_pos (1 - W (1 - a_K))``, never above MAPLE's ``a_pos``.
+``a_pos (1 - W (1 - a_K))``, never above MAPLE's ``a_pos``: by default the tasks' default (the
+tax at 0.1 since session 33); ``--bonus`` draws the bonus.
 
-``python -m experiments.affordance_heatmap --out FILE.png``
+``python -m experiments.affordance_heatmap --out FILE.png [--bonus]``
 """
 
 from __future__ import annotations
@@ -158,16 +159,24 @@ def main(argv: list[str] | None = None) -> int:
     "--weight", type=float, default=affordance.COUPLING_WEIGHT, help="coupling weight w"
   )
   parser.add_argument("--max-distance", type=float, default=0.3, help="m")
-  parser.add_argument(
+  default = envs_mjx.default_config("lift")
+  placed = parser.add_mutually_exclusive_group()
+  placed.add_argument(
     "--tax-weight",
     type=float,
-    default=None,
-    help="draw the placed term as the tax a_pos (1 - W (1 - a_K)) (coupling_tax) with weight W",
+    default=default.coupling_tax_weight if default.coupling_tax else None,
+    help="draw the placed term as the tax a_pos (1 - W (1 - a_K)) (coupling_tax) with weight W "
+    "(default: the tasks' default, the tax at 0.1)",
+  )
+  placed.add_argument(
+    "--bonus",
+    action="store_true",
+    help="draw the placed term as the compliance bonus a_pos (1 + w a_K) (coupling_tax off)",
   )
   parser.add_argument(
     "--couple-unscored",
     action=argparse.BooleanOptionalAction,
-    default=envs_mjx.default_config("lift").couple_unscored,
+    default=default.couple_unscored,
     help="draw the unscored primitives' term too (default: the tasks' default)",
   )
   args = parser.parse_args(argv)
@@ -177,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     tau=args.tau,
     weight=args.weight,
     max_distance=args.max_distance,
-    tax_weight=args.tax_weight,
+    tax_weight=None if args.bonus else args.tax_weight,
   )
   print(f"wrote {path}")
   return 0

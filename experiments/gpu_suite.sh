@@ -3,6 +3,10 @@
 #
 #   bash experiments/gpu_suite.sh PIECE      (on the device machine, repo root, .whl carried)
 #
+# Since session 33 the default coupling is the tax at w 0.1 (`coupling_tax` on): a piece's
+# "default" IMP-HRL run is the tax now, its `--env coupling_tax=true` runs repeat it, and the
+# bonus of sessions 16-32 is `--env coupling_tax=false`.
+#
 # Pieces:
 #   learn-lift     Lift IMP-HRL, 3 seeds as replicas, 128 envs: LayerNorm critics with no
 #                  temperature cap beside the old cap (max_alpha=2, plain critics), two

@@ -377,7 +377,8 @@ def load_policy(run_dir: str, deterministic: bool = True, kind: str = "params"):
 # never changed, so their older records are not compared on it: `LEGACY_LIFT_ONLY`); the bonus at
 # w = 0.1 on the primitives a keypoint scores, none on the others, before the coupling was
 # recorded (session 17, 2026-12-18); MAPLE's whole keypoint box before its scale and decay
-# (session 19).
+# (session 19); the bonus, not the tax, before the tax became the default (session 33), and a
+# tax's weight, where a record asked for the tax without one, its coupling_weight (None).
 LEGACY_LIFT_ONLY = object()
 LEGACY_ENV_VALUES: dict[str, Any] = {
   "primitive_frame": "world",
@@ -386,6 +387,8 @@ LEGACY_ENV_VALUES: dict[str, Any] = {
   "couple_unscored": False,
   "coupling_box_scale": 1.0,
   "coupling_box_decay": None,
+  "coupling_tax": False,
+  "coupling_tax_weight": None,
 }
 RECORDED_ENV_KEYS = tuple(LEGACY_ENV_VALUES)
 

@@ -143,13 +143,15 @@ def variant_differences(
   env settings, and under ``sac_overrides`` the SAC overrides if they differ from
   `sac_requested` (none when not given; a record without them had none).
 
+  The coupling's settings are not compared for a method without it (MAPLE, case1).
+
   Expected: the `requested` overrides, and today's defaults for the settings every run records
   (`checkpoint.RECORDED_ENV_KEYS`; legacy records' values filled in as
   `checkpoint.recorded_env_overrides` does), so a run begun under another default (the
   coupling before it changed) is not resumed as today's. Values compared frozen, as the configs
   compare them (config.json gives tuples back as lists)."""
   import envs_mjx
-  from impjax import checkpoint, train_run
+  from impjax import checkpoint, methods, train_run
 
   recorded = checkpoint.recorded_env_overrides(cfg)
   task = cfg.get("task")
@@ -159,6 +161,11 @@ def variant_differences(
     expected = train_run.with_recorded_defaults(requested, defaults)
   # A recorded setting older records lack (Door's grasp range) is not compared.
   unrecorded = set(checkpoint.RECORDED_ENV_KEYS) - set(requested) - set(recorded)
+  if not recorded.get("coupling_tax") and not expected.get("coupling_tax"):
+    unrecorded.add("coupling_tax_weight")  # the tax's weight, unused with the tax off
+  if "method" in cfg and not methods.get_method(cfg["method"]).coupling:
+    # MAPLE and case1 score MAPLE's affordance: the coupling's settings do not reach them.
+    unrecorded |= {k for k in set(recorded) | set(expected) if k.startswith("coupl")}
   keys = (set(recorded) | set(expected)) - unrecorded
   differences = {
     k: (recorded.get(k), expected.get(k))

@@ -162,10 +162,19 @@ def test_heatmap_grid_with_the_tax():
   assert np.all(grid <= 1.0 + 1e-7) and np.all(np.diff(grid, axis=0) <= 1e-7)
 
 
-def test_heatmap_script_writes_png(tmp_path):
+def test_heatmap_script_writes_png_of_the_default_coupling_or_the_bonus(tmp_path, monkeypatch):
+  drawn = []
+  real = affordance_heatmap.plot_coupling_heatmap
+  monkeypatch.setattr(
+    affordance_heatmap,
+    "plot_coupling_heatmap",
+    lambda out, **kw: drawn.append(kw.get("tax_weight")) or real(out, **kw),
+  )
   out = tmp_path / "fig" / "coupling.png"
   assert affordance_heatmap.main(["--out", str(out)]) == 0
   assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+  assert affordance_heatmap.main(["--out", str(tmp_path / "bonus.png"), "--bonus"]) == 0
+  assert drawn == [0.1, None]  # the tasks' default (the tax at 0.1), then the bonus
 
 
 def test_heatmap_unscored_panel_values(tmp_path):

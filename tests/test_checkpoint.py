@@ -115,6 +115,23 @@ def test_a_run_recorded_before_its_coupling_resumes_with_the_coupling_it_trained
   assert "coupling_weight" not in checkpoint.recorded_env_overrides({"task": "toy"})
 
 
+def test_a_run_recorded_before_the_tax_default_keeps_the_coupling_it_trained_with():
+  """The tax is the default since session 33; a record without `coupling_tax` trained with the
+  bonus, and one that asked for the tax without its own weight (sessions 23-30) paid it at its
+  coupling_weight: each evaluates with what it trained with."""
+  bonus = checkpoint.recorded_env_overrides(
+    {"task": "door", "env_overrides": {"coupling_weight": 0.3, "couple_unscored": True}}
+  )
+  cfg = envs_mjx.default_config("door", **bonus)
+  assert envs_mjx.default_config("door").coupling_tax and not cfg.coupling_tax
+  old_tax = {"coupling_weight": 0.3, "couple_unscored": True, "coupling_tax": True}
+  recorded = checkpoint.recorded_env_overrides({"task": "wipe", "env_overrides": old_tax})
+  cfg = envs_mjx.default_config("wipe", **recorded)
+  # None: the tax's weight is coupling_weight (base.primitive_affordance), 0.3 here, not 0.1.
+  assert cfg.coupling_tax and cfg.coupling_tax_weight is None and cfg.coupling_weight == 0.3
+  assert envs_mjx.default_config("wipe").coupling_tax_weight == 0.1
+
+
 def test_a_lift_run_recorded_before_its_grasp_range_evaluates_with_maples():
   """Lift runs record their grasp range; config.json files without it trained with MAPLE's
   0.80-0.85 m, so they resume and evaluate with it (the other tasks' ranges never changed)."""

@@ -36,7 +36,8 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   # Nothing is grasped at a fresh reset, and an open gripper holds nothing.
   assert lift_probe["stages_at_decision"]["grasped"] == 0.0
   assert rows["policy open"]["stages_after"]["grasped"] == 0.0
-  # The affordance term -15 (1 - a) at the default coupling (w = 0.3): the scripted grasp is
+  # The affordance term -15 (1 - a) at the record's coupling (the bonus at w = 0.3, recorded
+  # before the tax became the default, checkpoint.LEGACY_ENV_VALUES): the scripted grasp is
   # placed on the cube, inside MAPLE's box, and earns the compliance bonus 15 w a_K in (0, 4.5];
   # the gripper has no keypoint and pays the stiffness price 15 w tanh(k) in [0, 3.43].
   assert 0.0 < rows["script 0 grasp"]["affordance_term"] <= 15 * 0.3 + 1e-5
@@ -54,7 +55,7 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
 def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
   """``env_overrides``: the same resets and calls, the reward scored by the other env. The
   scripted grasp (K 300, 300, 300, 150) keeps its task part and, under the tax with weight 0.1,
-  pays 15 * 0.1 (1 - a_K) a_pos in place of the default's bonus 15 * 0.3 a_K a_pos."""
+  pays 15 * 0.1 (1 - a_K) a_pos in place of the record's bonus 15 * 0.3 a_K a_pos."""
   taxed = primitive_probe.probe(
     LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345,
     env_overrides={"coupling_tax": True, "coupling_tax_weight": 0.1},
@@ -75,7 +76,7 @@ def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
 def test_probe_says_in_one_line_which_env_setting_it_cannot_use():
   for overrides, message in (
     ({"coupling_tx": True}, "--env: unknown env option 'coupling_tx'"),
-    ({"coupling_tax_weight": 0.1}, "--env: coupling_tax_weight is the weight of coupling_tax"),
+    ({"coupling_tax": True}, "--env: coupling_box_scale / coupling_box_decay shape the"),
   ):
     with pytest.raises(SystemExit, match=message):
       primitive_probe.probe(LIFT_RECORD, 0, num_envs=1, seed=0, env_overrides=overrides)

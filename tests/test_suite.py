@@ -297,11 +297,17 @@ def test_a_suite_folder_begun_under_the_earlier_coupling_is_refused_with_what_di
   differences = suite.variant_differences(cfg, {})
   assert differences["coupling_weight"] == (0.1, today.coupling_weight)
   assert differences["couple_unscored"] == (False, today.couple_unscored)
+  assert differences["coupling_tax"] == (False, True)  # the bonus, before the tax was the default
   with pytest.raises(ValueError, match=r"coupling_weight 0\.1 \(this suite: 0\.3\).*own --out"):
     suite.train_and_evaluate(run, str(run_dir), progress=False)
   # The same folder is the variant of the earlier coupling, and no longer differs from it.
-  earlier = {"coupling_weight": 0.1, "couple_unscored": False}
+  # (The tax's weight is not compared with the tax off on both sides: it is unused there.)
+  earlier = {"coupling_weight": 0.1, "couple_unscored": False, "coupling_tax": False}
   assert suite.variant_differences(cfg, earlier) == {}
+  assert suite.variant_differences(cfg, {**earlier, "coupling_tax": True}) != {}
+  # MAPLE's records are today's whatever coupling they recorded: it scores MAPLE's affordance.
+  maple = {**cfg, "method": "maple"}
+  assert set(suite.variant_differences(maple, {})) == set()
 
 
 def test_suite_sac_variant_reaches_every_run_and_worker_and_is_not_resumed_as_another(

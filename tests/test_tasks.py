@@ -418,11 +418,12 @@ def test_unscored_primitives_pay_for_stiffness_only_when_coupled():
     assert aff(h.env, name, stiff) == pytest.approx(1 - 0.3 * np.tanh(1.0), abs=1e-6)
   assert aff(coupled, "grasp", stiff) == pytest.approx(aff(uncoupled, "grasp", stiff))
   assert aff(uncoupled, "grasp", stiff) < 1.0  # the zero-parameter grasp is off the handle
-  # A smaller, steeper box for the bonus: the grasp far off the handle keeps part of today's
-  # bonus (a_pos 0.25) but none of this one, and never scores below MAPLE.
-  near = envs_mjx.make("door", coupling_box_scale=0.5, coupling_box_decay=100.0)
+  # A smaller, steeper box for the bonus (coupling_tax off): the grasp far off the handle keeps
+  # part of MAPLE's-box bonus (a_pos 0.25) but none of this one, and never scores below MAPLE.
+  bonus = envs_mjx.make("door", coupling_tax=False)
+  near = envs_mjx.make("door", coupling_tax=False, coupling_box_scale=0.5, coupling_box_decay=100.0)
   maple = envs_mjx.make("door", method="maple")
-  assert aff(maple, "grasp", soft) < aff(h.env, "grasp", soft)
+  assert aff(maple, "grasp", soft) < aff(bonus, "grasp", soft)
   assert aff(near, "grasp", soft) == pytest.approx(aff(maple, "grasp", soft), abs=1e-6)
   assert aff(near, "atomic", stiff) == pytest.approx(aff(h.env, "atomic", stiff))
 
@@ -536,26 +537,29 @@ def test_wipe_stain_nearest_obs_adds_the_vector_to_the_nearest_marker_left():
 
 
 def test_coupling_tax_prices_stiffness_alike_on_every_primitive():
-  """``coupling_tax``: the scored grasp scores MAPLE's a_pos at K_min and a_pos (1 - w tanh 1)
-  at K_max (no bonus); the unscored calls keep the default's 1 - w (1 - a_K)."""
+  """``coupling_tax`` (the default since session 33, weight 0.1 on placed calls): the scored
+  grasp scores MAPLE's a_pos at K_min and a_pos (1 - 0.1 tanh 1) at K_max (no bonus); the
+  unscored calls keep 1 - w (1 - a_K) with coupling_weight's 0.3. Off, the bonus
+  a_pos (1 + 0.3 a_K); with the weight None, the tax at coupling_weight (its records before
+  the weight was recorded)."""
   h = harness("door")
-  tax = envs_mjx.make("door", coupling_tax=True)
+  bonus = envs_mjx.make("door", coupling_tax=False)
+  tax03 = envs_mjx.make("door", coupling_tax_weight=None)
   maple = envs_mjx.make("door", method="maple")
-  assert not h.env.config.coupling_tax  # off by default
+  assert h.env.config.coupling_tax and h.env.config.coupling_tax_weight == 0.1  # the default
   aff, stiff, soft = _door_affordance(h)
   a_pos = aff(maple, "grasp", soft)
   assert a_pos > 0.05  # the zero-parameter grasp is scored, so the check below can fail
-  assert aff(h.env, "grasp", soft) == pytest.approx(1.3 * a_pos, rel=1e-5)  # the default's bonus
-  assert aff(tax, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
-  assert aff(tax, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.3 * np.tanh(1.0)), rel=1e-5)
+  assert aff(bonus, "grasp", soft) == pytest.approx(1.3 * a_pos, rel=1e-5)
+  assert aff(h.env, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
+  assert aff(h.env, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.1 * np.tanh(1.0)), rel=1e-5)
+  assert aff(tax03, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
+  assert aff(tax03, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.3 * np.tanh(1.0)), rel=1e-5)
   for name in ("atomic", "reach_osc", "open"):
     for k in (soft, stiff):
-      assert aff(tax, name, k) == pytest.approx(aff(h.env, name, k), abs=1e-6)
-  # Its own weight on placed calls; the unscored term keeps coupling_weight's 0.3.
-  small = envs_mjx.make("door", coupling_tax=True, coupling_tax_weight=0.1)
-  assert aff(small, "grasp", soft) == pytest.approx(a_pos, rel=1e-5)
-  assert aff(small, "grasp", stiff) == pytest.approx(a_pos * (1 - 0.1 * np.tanh(1.0)), rel=1e-5)
-  assert aff(small, "reach_osc", stiff) == pytest.approx(aff(h.env, "reach_osc", stiff), abs=1e-6)
+      assert aff(h.env, name, k) == pytest.approx(aff(bonus, name, k), abs=1e-6)
+      assert aff(tax03, name, k) == pytest.approx(aff(bonus, name, k), abs=1e-6)
+  assert aff(h.env, "reach_osc", stiff) == pytest.approx(1 - 0.3 * np.tanh(1.0), abs=1e-6)
 
 
 def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
@@ -563,11 +567,12 @@ def test_unscored_bonus_scores_unscored_primitives_as_placed_ones():
   ``1 + w a_K`` (1.3 at K_min, 1 + w (1 - tanh 1) at K_max for w = 0.3), never below MAPLE's 1;
   the scored grasp is unchanged."""
   h = harness("door")
-  bonus = envs_mjx.make("door", coupling_unscored_bonus=True)
+  placed_bonus = envs_mjx.make("door", coupling_tax=False)
+  bonus = envs_mjx.make("door", coupling_tax=False, coupling_unscored_bonus=True)
   assert not h.env.config.coupling_unscored_bonus  # off by default
   aff, stiff, soft = _door_affordance(h)
   for name in ("atomic", "reach_osc", "open"):
     assert aff(bonus, name, soft) == pytest.approx(1.3, abs=1e-6)
     assert aff(bonus, name, stiff) == pytest.approx(1 + 0.3 * (1 - np.tanh(1.0)), abs=1e-6)
   for k in (soft, stiff):
-    assert aff(bonus, "grasp", k) == pytest.approx(aff(h.env, "grasp", k), abs=1e-6)
+    assert aff(bonus, "grasp", k) == pytest.approx(aff(placed_bonus, "grasp", k), abs=1e-6)

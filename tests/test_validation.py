@@ -78,7 +78,7 @@ API_CASES = [
   ("env", {"coupling_tax": True, "coupling_box_scale": 0.5}, "coupling_tax replaces"),
   ("env", {"coupling_tax": True, "coupling_box_decay": 100.0}, "coupling_tax replaces"),
   ("env", {"coupling_tax": True, "coupling_unscored_bonus": True}, "coupling_tax removes"),
-  ("env", {"coupling_tax_weight": 0.1}, "turn coupling_tax on"),
+  ("env", {"coupling_box_scale": 0.5}, r"turn coupling_tax off \(--env coupling_tax=false\)"),
   ("env", {"coupling_tax": True, "coupling_tax_weight": 1.5}, "coupling_tax_weight"),
   ("sac", {"batch_size": 0}, "batch_size must be a positive integer, got 0"),
   ("sac", {"batch_size": "abc"}, "batch_size must be a positive integer, got 'abc'"),
