@@ -76,7 +76,7 @@ def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
 def test_probe_says_in_one_line_which_env_setting_it_cannot_use():
   for overrides, message in (
     ({"coupling_tx": True}, "--env: unknown env option 'coupling_tx'"),
-    ({"coupling_tax": True}, "--env: coupling_box_scale / coupling_box_decay shape the"),
+    ({"coupling_tax": True, "coupling_unscored_bonus": True}, "--env: coupling_unscored_bonus"),
   ):
     with pytest.raises(SystemExit, match=message):
       primitive_probe.probe(LIFT_RECORD, 0, num_envs=1, seed=0, env_overrides=overrides)
