@@ -114,9 +114,10 @@
 #                  last long-wait so that the next session resumes exactly instead.
 #                  LONG_PIECE=cleanup-control-bg: its IMP-HRL run at the default coupling alone
 #                  (the control for the tax; one process).
-#                  LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (`massive`, seed 0, three
-#                  processes): IMP-HRL at the defaults, with the tax at TAX_W (default 0.1) and
-#                  MAPLE; on the CPU the defaults' IMP-HRL is 71-83 % at 1-2M env steps (paper 86).
+#                  LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (`massive`, seed SEED, default
+#                  0, three processes): IMP-HRL at the defaults (the tax at 0.1), with the bonus
+#                  (`coupling_tax=false`, the default before session 33) and MAPLE. Session 33,
+#                  seed 0, 950 s each: 92 / 49 / 85 % on 100 episodes (paper: IMP-HRL 86 %).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -189,12 +190,13 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
 # LayerNorm critics (the session-10 H100 runs). A piece may set its own.
 LT_BASE=(--num-envs 128 --preset fast --sac updates_per_epoch=512 --sac prefill_env_steps=16384
   --sac q_layer_norm=true --env-steps 3000000)
-long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run, then its eval
-  local t=$1 m=$2 d=$W/$1-$2-s0${3:-}
+long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run (seed SEED,
+  # default 0), then its eval
+  local t=$1 m=$2 d=$W/$1-$2-s${SEED:-0}${3:-}
   shift 2
   [ $# -gt 0 ] && shift
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $((LONG_LIMIT + 300)) python3 -m impjax.cli train \
-    --task $t --method $m --seed 0 "${LT_BASE[@]}" --no-stop-at-success \
+    --task $t --method $m --seed ${SEED:-0} "${LT_BASE[@]}" --no-stop-at-success \
     --time-limit $LONG_LIMIT --eval-envs 20 --no-progress --out $d "$@" \
     >$d.log 2>&1
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout 400 python3 -m impjax.cli eval $d --episodes 100 \
@@ -342,9 +344,8 @@ case $PIECE in
     variant_replicas default "" ubonus "--env coupling_unscored_bonus=true" ;;
   wipe-scale-bg)  # LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (never run at that size)
     LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
-    long_train wipe imp-hrl -massive &
-    long_train wipe imp-hrl -tax${TAX_W:-0.1}-massive --env coupling_tax=true \
-      --env coupling_tax_weight=${TAX_W:-0.1} &
+    long_train wipe imp-hrl -massive &  # the default: the tax at 0.1 since session 33
+    long_train wipe imp-hrl -bonus-massive --env coupling_tax=false &
     long_train wipe maple -massive &
     detached_done ;;
   wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
