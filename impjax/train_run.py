@@ -73,6 +73,15 @@ def build_configs(run_cfg: dict) -> tuple[Any, Any]:
 
   if "method" in run_cfg["env_overrides"]:
     raise ValueError("--env method=... is not an env option here: use --method")
+  asked = run_cfg["env_overrides"]
+  if "sac" not in run_cfg and asked.get("coupling_tax") is False and (
+    asked.get("coupling_tax_weight") is not None
+  ):
+    # A new run's own request (a recorded run holds both: every run records the weight).
+    raise ValueError(
+      "--env coupling_tax_weight is the tax's weight, and --env coupling_tax=false turns the tax "
+      "off (the bonus then uses coupling_weight): drop one of them"
+    )
   if run_cfg["preset"] != "auto" and run_cfg["preset"] not in sac_config.PRESETS:
     # Before the env: the cheaper message first.
     raise ValueError(

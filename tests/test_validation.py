@@ -217,6 +217,11 @@ NAME_CASES = [
   ("train", ["--sac", "batch=1"], "unknown SAC option 'batch'"),
   ("train", ["--env", "horizon"], "is not KEY=VALUE"),
   ("train", ["--env", "method=maple"], "use --method"),
+  (
+    "train",
+    ["--env", "coupling_tax=false", "--env", "coupling_tax_weight=0.2"],
+    "turns the tax off",
+  ),
   ("sweep", ["--beta", "1,x"], "--beta"),
   ("sweep", ["--gamma=-1,2"], "--gamma values must be >= 0"),
   ("sweep", ["--method", "maple"], "no adaptive controller"),
