@@ -74,8 +74,10 @@ def build_configs(run_cfg: dict) -> tuple[Any, Any]:
   if "method" in run_cfg["env_overrides"]:
     raise ValueError("--env method=... is not an env option here: use --method")
   asked = run_cfg["env_overrides"]
-  if "sac" not in run_cfg and asked.get("coupling_tax") is False and (
-    asked.get("coupling_tax_weight") is not None
+  if (
+    "sac" not in run_cfg
+    and asked.get("coupling_tax") is False
+    and (asked.get("coupling_tax_weight") is not None)
   ):
     # A new run's own request (a recorded run holds both: every run records the weight).
     raise ValueError(
