@@ -118,6 +118,10 @@
 #                  0, three processes): IMP-HRL at the defaults (the tax at 0.1), with the bonus
 #                  (`coupling_tax=false`, the default before session 33) and MAPLE. Session 33,
 #                  seed 0, 950 s each: 92 / 49 / 85 % on 100 episodes (paper: IMP-HRL 86 %).
+#                  LONG_PIECE=scale-s1-bg: Wipe seed SEED (default 1) at 1,024 envs, IMP-HRL at
+#                  the defaults and MAPLE, beside Cleanup IMP-HRL seed 0 in one command at the
+#                  defaults with `--sac target_entropy_factor_s=0.8` (three processes, as
+#                  wipe-scale-bg, so that the env steps per second compare).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -347,6 +351,14 @@ case $PIECE in
     long_train wipe imp-hrl -massive &  # the default: the tax at 0.1 since session 33
     long_train wipe imp-hrl -bonus-massive --env coupling_tax=false &
     long_train wipe maple -massive &
+    detached_done ;;
+  scale-s1-bg)  # LONG_PIECE=scale-s1-bg: Wipe seed SEED (default 1) at 1,024 envs, both
+    # methods, beside Cleanup IMP-HRL seed 0 trained in one command at the defaults (the tax at
+    # 0.1) with the discrete entropy target 0.8 log K (session 29's exploration finding)
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    SEED=${SEED:-1} long_train wipe imp-hrl -massive &
+    SEED=${SEED:-1} long_train wipe maple -massive &
+    SEED=0 long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
     detached_done ;;
   wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
     long_train wipe imp-hrl &
