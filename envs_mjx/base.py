@@ -51,6 +51,19 @@ NOMINAL_TABLE_Z = 0.8  # table top (m) before the randomised height offset
 MAX_SUBSTEPS = 1000
 
 
+# The stiffness coupling's settings (TaskConfig fields): a method that scores MAPLE's affordance
+# (no coupling) is not compared on them.
+COUPLING_KEYS = (
+  "coupling_weight",
+  "couple_unscored",
+  "coupling_unscored_bonus",
+  "coupling_tax",
+  "coupling_tax_weight",
+  "coupling_box_scale",
+  "coupling_box_decay",
+)
+
+
 @dataclasses.dataclass(frozen=True)
 class TaskConfig:
   """Everything a task run depends on; defaults in one place, tasks override."""

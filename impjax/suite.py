@@ -151,6 +151,7 @@ def variant_differences(
   coupling before it changed) is not resumed as today's. Values compared frozen, as the configs
   compare them (config.json gives tuples back as lists)."""
   import envs_mjx
+  from envs_mjx import base
   from impjax import checkpoint, methods, train_run
 
   recorded = checkpoint.recorded_env_overrides(cfg)
@@ -165,7 +166,7 @@ def variant_differences(
     unrecorded.add("coupling_tax_weight")  # the tax's weight, unused with the tax off
   if "method" in cfg and not methods.get_method(cfg["method"]).coupling:
     # MAPLE and case1 score MAPLE's affordance: the coupling's settings do not reach them.
-    unrecorded |= {k for k in set(recorded) | set(expected) if k.startswith("coupl")}
+    unrecorded |= set(base.COUPLING_KEYS)
   keys = (set(recorded) | set(expected)) - unrecorded
   differences = {
     k: (recorded.get(k), expected.get(k))

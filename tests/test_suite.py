@@ -308,6 +308,18 @@ def test_a_suite_folder_begun_under_the_earlier_coupling_is_refused_with_what_di
   # MAPLE's records are today's whatever coupling they recorded: it scores MAPLE's affordance.
   maple = {**cfg, "method": "maple"}
   assert set(suite.variant_differences(maple, {})) == set()
+  # ... but still on the settings outside the coupling.
+  assert set(suite.variant_differences(maple, {"primitive_frame": "world"})) == {"primitive_frame"}
+
+
+def test_coupling_keys_are_the_task_configs_coupling_fields():
+  """The settings a method without coupling skips are the coupling's fields, all of them (a new
+  coupling field must join the list, or MAPLE records would be refused on it)."""
+  fields = {f.name for f in dataclasses.fields(envs_mjx.default_config("door"))}
+  from envs_mjx import base
+
+  assert set(base.COUPLING_KEYS) <= fields
+  assert {f for f in fields if "coupl" in f} == set(base.COUPLING_KEYS)
 
 
 def test_suite_sac_variant_reaches_every_run_and_worker_and_is_not_resumed_as_another(
