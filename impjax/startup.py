@@ -17,8 +17,10 @@ from impjax import _compile_cache
 PHASE_LABELS = {
   "build": "building the env",
   "init": "compiling + initialising",
-  "prefill": "compiling + prefilling the replay",
-  "epoch 1": "compiling the training epoch",
+  # The prefill runs the epoch program with its updates off, so it compiles that program
+  # (a prefill that is not whole epochs' rollouts compiles one of its own).
+  "prefill": "compiling the epoch + prefilling the replay",
+  "epoch 1": "the first training epoch (compiling it after a resume)",
   "eval": "evaluating",
 }
 

@@ -105,3 +105,23 @@ def test_prefill_transitions_reported_with_and_without_epochs(trained):
   small = CFG.replace(prefill_env_steps=256)
   _, _, only_prefill = train.train(ENV, small, num_envs=16, seed=0, num_epochs=0)
   assert 0 < only_prefill["prefill/transitions"] <= 256
+
+
+def test_prefill_by_the_epoch_program_equals_its_own_program(monkeypatch):
+  """The prefill runs the epoch program with its updates off (one compile of the rollout);
+  it must leave the run exactly as the standalone prefill program does: same replay, envs and
+  key, so the same params after the epochs that follow."""
+  # The entropy phase ends after the first epoch: a prefill that counted as epochs would move it.
+  small = CFG.replace(
+    prefill_env_steps=256, entropy_schedule_env_steps=384, policy_hidden_layer_sizes=(16,),
+    batch_size=32,
+  )  # fmt: skip
+  assert small.prefill_steps(16) % small.rollout_steps(16) == 0  # the epoch program's case
+  _, by_epochs, m_epochs = train.train(ENV, small, num_envs=16, seed=4, num_epochs=2)
+  monkeypatch.setattr(train, "_prefill_by_epochs", lambda plan: False)
+  _, own, m_own = train.train(ENV, small, num_envs=16, seed=4, num_epochs=2)
+  for a, b in zip(jax.tree.leaves(by_epochs), jax.tree.leaves(own), strict=True):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+  assert m_epochs["prefill/transitions"] == m_own["prefill/transitions"] > 0
+  assert m_epochs["training/epoch"] == m_own["training/epoch"] == 2
+  assert m_epochs["training/replay_size"] == m_own["training/replay_size"]

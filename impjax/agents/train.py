@@ -2,8 +2,11 @@
 
 One epoch is one XLA call: `pmap` over the local devices of a `lax.scan` over `num_chunks`
 chunks, each a scan of control steps for the whole env batch (masked replay insertion) then a
-scan of SGD steps. The `TrainingState` is donated. Envs and replay are sharded over devices;
-learner state is replicated and kept in sync by `pmean`ing gradients over axis `'i'`.
+scan of SGD steps. The `TrainingState` is donated. The prefill is the same program with its
+SGD steps off (a `cond`), run for whole epochs' rollouts, so a cold start compiles the MJX
+rollout once, not twice (a prefill of another length gets a program of its own). Envs and
+replay are sharded over devices; learner state is replicated and kept in sync by `pmean`ing
+gradients over axis `'i'`.
 
 Multi-host: call `jax.distributed.initialize()` first. `num_envs`, `batch_size` and
 `replay_capacity` are global and split evenly over all devices of all processes; each process
@@ -443,6 +446,7 @@ class _Plan:
   local_capacity: int
   steps_per_chunk: int
   updates_per_chunk: int
+  rollout_steps: int  # control steps per env per epoch
   prefill_steps: int
   env_steps_per_epoch: int
   prefill_env_steps: int
@@ -488,6 +492,7 @@ def _plan(
     local_capacity=local_capacity,
     steps_per_chunk=rollout_steps // config.num_chunks,
     updates_per_chunk=config.updates_per_chunk(),
+    rollout_steps=rollout_steps,
     prefill_steps=prefill_steps,
     env_steps_per_epoch=env_steps_per_epoch,
     prefill_env_steps=prefill_env_steps,
@@ -506,7 +511,7 @@ class _Programs:
   rollout_chunk: Callable[[TrainingState], tuple[TrainingState, Metrics]]
   update_chunk: Callable[[TrainingState], tuple[TrainingState, Metrics]]
   sample_chunk: Callable[[TrainingState], jax.Array]
-  training_epoch: Callable[[TrainingState], tuple[TrainingState, Metrics]]
+  training_epoch: Callable[[TrainingState, jax.Array], tuple[TrainingState, Metrics]]
   row_size: int
 
 
@@ -591,10 +596,19 @@ def _make_programs(
 
     return jax.lax.scan(body, ts.key, None, length=plan.updates_per_chunk)[1]
 
-  def training_epoch(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+  def training_epoch(ts: TrainingState, learn: jax.Array) -> tuple[TrainingState, Metrics]:
+    # `learn` False: the rollouts alone (the prefill), by a cond that runs one branch, so the
+    # prefill reuses this program instead of compiling the rollout a second time (its MJX
+    # step is most of a CPU start-up's XLA time). The key is split only by the branch that
+    # runs, so the prefill's key sequence is the standalone prefill's.
+    update_shapes = jax.eval_shape(update_chunk, ts)[1]
+
+    def skip_update(ts):
+      return ts, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), update_shapes)
+
     def chunk(ts, _):
       ts, stats = rollout_chunk(ts)
-      ts, metrics = update_chunk(ts)
+      ts, metrics = jax.lax.cond(learn, update_chunk, skip_update, ts)
       return ts, (stats, metrics)
 
     ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
@@ -602,7 +616,8 @@ def _make_programs(
     metrics = jax.tree.map(jnp.mean, metrics)
     metrics["nonfinite"] = nonfinite
     metrics["replay_size"] = jax.lax.psum(ts.replay.size, AXIS).astype(jnp.float32)
-    return ts.replace(epoch=ts.epoch + 1), {**sum_stats(stats), **metrics}
+    epoch = ts.epoch + jnp.asarray(learn, jnp.int32)
+    return ts.replace(epoch=epoch), {**sum_stats(stats), **metrics}
 
   return _Programs(
     init_local, prefill, rollout_chunk, update_chunk, sample_chunk, training_epoch, row_size
@@ -775,6 +790,7 @@ def train(
   # "reset only if any env is done" cond becomes a select, so resets are computed every
   # control step (about one forward pass against a control step's substeps).
   rep = jax.vmap if replicated else (lambda f: f)
+  rep_learn = functools.partial(jax.vmap, in_axes=(0, None)) if replicated else (lambda f: f)
   if replicated:
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     info0 = {k: jnp.stack([jnp.asarray(v)] * plan.local_count) for k, v in rep_info.items()}
@@ -788,14 +804,20 @@ def train(
     restored, env_steps = restore_state_fn(jax.device_get(ts))
     ts = jax.tree.map(lambda new, old: jax.device_put(new, old.sharding), restored, ts)
     start_epoch = int(np.asarray(restored.epoch).reshape(-1)[0])
-  elif plan.prefill_steps > 0:
+  # `learn` is broadcast (not mapped): under the replicas' vmap the cond stays a cond.
+  epoch_program = pmap(rep_learn(programs.training_epoch), in_axes=(0, None), donate_argnums=(0,))
+  if restore_state_fn is None and plan.prefill_steps > 0:
     hooks.status("prefill")
     # Not fetched here: dispatch is asynchronous, so the prefill runs on the device while the
-    # first epoch's program is traced and compiled (a start-up overlap of seconds on a CPU).
-    ts, prefill_stats = pmap(rep(programs.prefill), donate_argnums=(0,))(ts)
+    # first epoch's program is traced (a start-up overlap of seconds on a CPU).
+    ts, prefill_stats = _prefill(ts, plan, programs, epoch_program, pmap, rep)
     env_steps += plan.prefill_env_steps
   prof = profile_lib.make_profiler(profile_dir, profile_trace_epochs)
-  epoch_fn = pmap(rep(programs.training_epoch), donate_argnums=(0,))
+  learn = jnp.asarray(True)
+
+  def epoch_fn(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return epoch_program(ts, learn)
+
   ts, last_good, metrics = _epoch_loop(
     epoch_fn, ts, plan, hooks, prof, start_epoch=start_epoch, env_steps=env_steps,
     prefill_stats=prefill_stats, replicas=replicas, start=start,
@@ -808,6 +830,28 @@ def train(
     }
     prof.finish(chunks, ts, _profile_sizes(config, plan, num_envs, replicas, programs.row_size))
   return make_policy_factory(networks), jax.device_get(last_good), metrics
+
+
+def _prefill_by_epochs(plan: _Plan) -> bool:
+  """Whether the prefill is whole epochs' rollouts (then the epoch program runs it)."""
+  return plan.prefill_steps % plan.rollout_steps == 0
+
+
+def _prefill(
+  ts: TrainingState, plan: _Plan, programs: _Programs, epoch_program: Callable, pmap, rep
+) -> tuple[TrainingState, Metrics]:
+  """Fills the replay with `plan.prefill_steps` control steps of the initial policy; returns the
+  state and the device stats (`transitions`). When the prefill is whole epochs' rollouts, the
+  epoch program runs them with its updates off (no second compile of the rollout); else a
+  prefill program of its own does."""
+  if _prefill_by_epochs(plan):
+    no_learn, transitions = jnp.asarray(False), None
+    for _ in range(plan.prefill_steps // plan.rollout_steps):
+      ts, stats = epoch_program(ts, no_learn)
+      calls = stats["transitions"]
+      transitions = calls if transitions is None else transitions + calls
+    return ts, {"transitions": transitions}
+  return pmap(rep(programs.prefill), donate_argnums=(0,))(ts)
 
 
 def _profile_sizes(
