@@ -20,7 +20,7 @@ PHASE_LABELS = {
   # The prefill runs the epoch program with its updates off, so it compiles that program
   # (a prefill that is not whole epochs' rollouts compiles one of its own).
   "prefill": "compiling the epoch + prefilling the replay",
-  "epoch 1": "the first training epoch (compiling it after a resume)",
+  "epoch 1": "the first training epoch",
   "eval": "evaluating",
 }
 
