@@ -600,7 +600,8 @@ def _make_programs(
     # `learn` False: the rollouts alone (the prefill), by a cond that runs one branch, so the
     # prefill reuses this program instead of compiling the rollout a second time (its MJX
     # step is most of a CPU start-up's XLA time). The key is split only by the branch that
-    # runs, so the prefill's key sequence is the standalone prefill's.
+    # runs, so the prefill's key sequence is the standalone prefill's; its floats are not
+    # always (compiled inside this program: Door's first epoch differs at 1e-7, session 34).
     update_shapes = jax.eval_shape(update_chunk, ts)[1]
 
     def skip_update(ts):
