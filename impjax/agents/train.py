@@ -597,19 +597,9 @@ def _make_programs(
     return jax.lax.scan(body, ts.key, None, length=plan.updates_per_chunk)[1]
 
   def training_epoch(ts: TrainingState, learn: jax.Array) -> tuple[TrainingState, Metrics]:
-    # `learn` False: the rollouts alone (the prefill), by a cond that runs one branch, so the
-    # prefill reuses this program instead of compiling the rollout a second time (its MJX
-    # step is most of a CPU start-up's XLA time). The key is split only by the branch that
-    # runs, so the prefill's key sequence is the standalone prefill's; its floats are not
-    # always (compiled inside this program: Door's first epoch differs at 1e-7, session 34).
-    update_shapes = jax.eval_shape(update_chunk, ts)[1]
-
-    def skip_update(ts):
-      return ts, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), update_shapes)
-
     def chunk(ts, _):
       ts, stats = rollout_chunk(ts)
-      ts, metrics = jax.lax.cond(learn, update_chunk, skip_update, ts)
+      ts, metrics = _update_if(learn, update_chunk, ts)
       return ts, (stats, metrics)
 
     ts, (stats, metrics) = jax.lax.scan(chunk, ts, None, length=config.num_chunks)
@@ -831,6 +821,23 @@ def train(
     }
     prof.finish(chunks, ts, _profile_sizes(config, plan, num_envs, replicas, programs.row_size))
   return make_policy_factory(networks), jax.device_get(last_good), metrics
+
+
+def _update_if(
+  learn: jax.Array, update_chunk: Callable, ts: TrainingState
+) -> tuple[TrainingState, Metrics]:
+  """`update_chunk(ts)` if `learn`, else `ts` and zeros for its metrics: the epoch program's
+  rollouts alone (the prefill), by a cond that runs one branch, so the prefill reuses the epoch
+  program instead of compiling the rollout a second time (its MJX step is most of a CPU
+  start-up's XLA time). The key is split only by the branch that runs, so the prefill's key
+  sequence is the standalone prefill's; its floats are not always (compiled inside the epoch
+  program: Door's first epoch differs at 1e-7, session 34)."""
+  shapes = jax.eval_shape(update_chunk, ts)[1]
+
+  def skip_update(ts: TrainingState) -> tuple[TrainingState, Metrics]:
+    return ts, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+  return jax.lax.cond(learn, update_chunk, skip_update, ts)
 
 
 def _prefill_by_epochs(plan: _Plan) -> bool:
