@@ -109,8 +109,9 @@ def test_prefill_transitions_reported_with_and_without_epochs(trained):
 
 def test_prefill_by_the_epoch_program_equals_its_own_program(monkeypatch):
   """The prefill runs the epoch program with its updates off (one compile of the rollout);
-  it must leave the run exactly as the standalone prefill program does: same replay, envs and
-  key, so the same params after the epochs that follow."""
+  it must leave the run as the standalone prefill program does: the same transitions, epoch
+  count and replay, and the same params to float tolerance after the epochs that follow (its
+  floats may differ from the standalone program's: compiled inside the epoch program)."""
   # The entropy phase ends after the first epoch: a prefill that counted as epochs would move it.
   small = CFG.replace(
     prefill_env_steps=256, entropy_schedule_env_steps=384, policy_hidden_layer_sizes=(16,),

@@ -16,6 +16,7 @@ import orbax.checkpoint as ocp
 import pytest
 
 import envs_mjx
+from envs_mjx import base
 from impjax import checkpoint, suite, train_run
 
 AGENT_FIELDS = ("policy", "q", "target_q", "log_alpha")
@@ -316,8 +317,6 @@ def test_coupling_keys_are_the_task_configs_coupling_fields():
   """The settings a method without coupling skips are the coupling's fields, all of them (a new
   coupling field must join the list, or MAPLE records would be refused on it)."""
   fields = {f.name for f in dataclasses.fields(envs_mjx.default_config("door"))}
-  from envs_mjx import base
-
   assert set(base.COUPLING_KEYS) <= fields
   assert {f for f in fields if "coupl" in f} == set(base.COUPLING_KEYS)
 

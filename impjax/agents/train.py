@@ -801,7 +801,10 @@ def train(
     hooks.status("prefill")
     # Not fetched here: dispatch is asynchronous, so the prefill runs on the device while the
     # first epoch's program is traced (a start-up overlap of seconds on a CPU).
-    ts, prefill_stats = _prefill(ts, plan, programs, epoch_program, pmap, rep)
+    if _prefill_by_epochs(plan):
+      ts, prefill_stats = _prefill_by_epoch_program(ts, plan, epoch_program)
+    else:
+      ts, prefill_stats = pmap(rep(programs.prefill), donate_argnums=(0,))(ts)
     env_steps += plan.prefill_env_steps
   prof = profile_lib.make_profiler(profile_dir, profile_trace_epochs)
   learn = jnp.asarray(True)
@@ -841,25 +844,23 @@ def _update_if(
 
 
 def _prefill_by_epochs(plan: _Plan) -> bool:
-  """Whether the prefill is whole epochs' rollouts (then the epoch program runs it)."""
+  """Whether the prefill is whole epochs' rollouts (then the epoch program runs it; else the
+  prefill program of its own)."""
   return plan.prefill_steps % plan.rollout_steps == 0
 
 
-def _prefill(
-  ts: TrainingState, plan: _Plan, programs: _Programs, epoch_program: Callable, pmap, rep
+def _prefill_by_epoch_program(
+  ts: TrainingState, plan: _Plan, epoch_program: Callable
 ) -> tuple[TrainingState, Metrics]:
-  """Fills the replay with `plan.prefill_steps` control steps of the initial policy; returns the
-  state and the device stats (`transitions`). When the prefill is whole epochs' rollouts, the
-  epoch program runs them with its updates off (no second compile of the rollout); else a
-  prefill program of its own does."""
-  if _prefill_by_epochs(plan):
-    no_learn, transitions = jnp.asarray(False), None
-    for _ in range(plan.prefill_steps // plan.rollout_steps):
-      ts, stats = epoch_program(ts, no_learn)
-      calls = stats["transitions"]
-      transitions = calls if transitions is None else transitions + calls
-    return ts, {"transitions": transitions}
-  return pmap(rep(programs.prefill), donate_argnums=(0,))(ts)
+  """Fills the replay with `plan.prefill_steps` control steps of the initial policy by the epoch
+  program with its updates off (no second compile of the rollout); returns the state and the
+  device stats (`transitions`, summed over the calls)."""
+  no_learn, transitions = jnp.asarray(False), None
+  for _ in range(plan.prefill_steps // plan.rollout_steps):
+    ts, stats = epoch_program(ts, no_learn)
+    calls = stats["transitions"]
+    transitions = calls if transitions is None else transitions + calls
+  return ts, {"transitions": transitions}
 
 
 def _profile_sizes(
