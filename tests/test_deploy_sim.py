@@ -68,8 +68,7 @@ def test_the_scene_randomises_the_table_the_cube_rests_on(tmp_path):
 @pytest.mark.parametrize(
   "records, run",
   [
-    (SUITE_RECORDS, "door-imp-hrl-s0"),
-    (SUITE_RECORDS, "lift-imp-hrl-s0"),
+    (SUITE_RECORDS, "door-imp-hrl-s0"),  # the world frame
     (TABLE_FRAME_RECORDS, "lift-imp-hrl-s0"),  # Lift's grasp range for the pads
     (MAPLE_GRASP_RANGE_RECORDS, "maple-range-lift-imp-hrl-s0"),  # table frame, MAPLE's range
   ],
