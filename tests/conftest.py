@@ -6,9 +6,23 @@ file without clashing.
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
-import impjax  # noqa: F401  (sets the CPU XLA flag before JAX starts)
+# The suite compiles far more than it runs: XLA's backend at optimisation level 0 halves an MJX
+# program's compile (Door's vmapped control step: 36 -> 17 s) for a slower run of it (0.19 ->
+# 0.29 s a step; docs/benchmarks.md, "Session 35"). Set before JAX starts a backend; inherited by
+# the tests' subprocesses. `IMPJAX_TEST_XLA_OPT_LEVEL=default` compiles as users' runs do.
+TEST_XLA_OPT_LEVEL = os.environ.get("IMPJAX_TEST_XLA_OPT_LEVEL", "0")
+if TEST_XLA_OPT_LEVEL != "default" and "xla_backend_optimization_level" not in os.environ.get(
+  "XLA_FLAGS", ""
+):
+  os.environ["XLA_FLAGS"] = (
+    os.environ.get("XLA_FLAGS", "") + f" --xla_backend_optimization_level={TEST_XLA_OPT_LEVEL}"
+  ).strip()
+
+import impjax  # noqa: E402, F401  (sets the CPU XLA flag before JAX starts)
 
 # Reach (reach_osc: straight to the goal) that never declares itself done within the rollout, so
 # one primitive call runs the whole comparison rollout without discrete phase switches.
