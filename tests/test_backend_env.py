@@ -78,7 +78,8 @@ def test_lift_reach_c_matches_mjx(reach_rollouts):
   kinematics lag; a forward of the final qpos instead gave 1.75 mm and 0.5 1/s^2.)
   """
   (ee0, (ee_m, k_m, e_m)), (ee0_c, (ee_c, k_c, e_c)) = reach_rollouts
-  np.testing.assert_array_equal(ee0, ee0_c)  # same reset
+  # Same reset: one MJX forward in two programs (1 ulp apart when XLA compiles at level 0).
+  np.testing.assert_allclose(ee0, ee0_c, rtol=0, atol=1e-6)
   dev = np.linalg.norm(ee_m - ee_c, axis=-1).max()
   k_dev = np.abs(k_m - k_c).max()
   print(f"C vs MJX: max EE deviation {dev * 1e3:.4f} mm, max K deviation {k_dev:.4f} 1/s^2")
