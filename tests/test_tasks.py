@@ -292,14 +292,16 @@ def test_wipe_markers_disappear_only_under_contact():
 def test_wipe_samples_the_force_once_per_control_step_and_other_tasks_do_not():
   """Wipe's per-control-step force sample (its reward's force term) is the end state's force:
   nonzero under pressed strokes, never above the substep maximum. Door's reward does not read
-  it, so it is not computed there (stays 0) while the substep maximum is."""
+  it, so it is not computed there (stays 0) while the substep maximum is (read from the
+  episode's `max_contact_force`: past the horizon each control step latches a new primitive,
+  whose `prim_max_force` then covers that one step only)."""
   wipe_probe()
   sampled, substep = WIPE_FORCE_PEAKS["sampled"], WIPE_FORCE_PEAKS["substep"]
   stiff = WIPE_GROUPS["stiff"]
   assert np.all(sampled[stiff] > 0) and np.all(sampled <= substep + 1e-4)
   door, _ = harness("door").random
   assert np.all(S._np(door.info["prim_sampled_force"]) == 0.0)
-  assert np.any(S._np(door.info["prim_max_force"]) > 0)
+  assert np.any(S._np(door.metrics["max_contact_force"]) > 0)
 
 
 def test_wipe_lower_kz_gives_lower_force():
