@@ -15,12 +15,22 @@ import pytest
 # 0.29 s a step; docs/benchmarks.md, "Session 35"). Set before JAX starts a backend; inherited by
 # the tests' subprocesses. `IMPJAX_TEST_XLA_OPT_LEVEL=default` compiles as users' runs do.
 TEST_XLA_OPT_LEVEL = os.environ.get("IMPJAX_TEST_XLA_OPT_LEVEL", "0")
+_LEVEL_FLAG = f"--xla_backend_optimization_level={TEST_XLA_OPT_LEVEL}"
 if TEST_XLA_OPT_LEVEL != "default" and "xla_backend_optimization_level" not in os.environ.get(
   "XLA_FLAGS", ""
 ):
-  os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + f" --xla_backend_optimization_level={TEST_XLA_OPT_LEVEL}"
-  ).strip()
+  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _LEVEL_FLAG).strip()
+# XLA's own level, for a program a test runs for hundreds of steps (Door's control step: 0.12 s
+# a step at it against 0.29 s at level 0, for 36 s of compile against 17).
+RUN_HEAVY_COMPILE = {"xla_backend_optimization_level": 3}
+
+
+def default_level_environ() -> dict[str, str]:
+  """The environment for a subprocess that runs long: XLA_FLAGS without the level set above."""
+  env = dict(os.environ)
+  env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split() if f != _LEVEL_FLAG)
+  return env
+
 
 import impjax  # noqa: E402, F401  (sets the CPU XLA flag before JAX starts)
 

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import RUN_HEAVY_COMPILE
 
 import envs_mjx
 from envs_mjx import cleanup as cleanup_task
@@ -41,7 +42,8 @@ class Harness:
     self.env = envs_mjx.make(task)
     keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
     self.reset = jax.jit(jax.vmap(self.env.reset)).lower(keys).compile(FAST_COMPILE)
-    self.control = jax.jit(jax.vmap(self.env.control_step))
+    # Hundreds of control steps per task: XLA's default level, not the suite's level 0.
+    self.control = jax.jit(jax.vmap(self.env.control_step), compiler_options=RUN_HEAVY_COMPILE)
     self.initial = self.reset(keys)
 
   def rollout(self, policy, max_steps: int | None = None, on_step=None):
