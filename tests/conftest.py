@@ -21,7 +21,8 @@ if TEST_XLA_OPT_LEVEL != "default" and "xla_backend_optimization_level" not in o
 ):
   os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _LEVEL_FLAG).strip()
 # XLA's own level, for a program a test runs for hundreds of steps (Door's control step: 0.12 s
-# a step at it against 0.29 s at level 0, for 36 s of compile against 17).
+# a step at it against 0.29 s at level 0, for 36 s of compile against 17); a program run once
+# takes impjax.render.FAST_COMPILE (level 0) whatever the suite's level.
 RUN_HEAVY_COMPILE = {"xla_backend_optimization_level": 3}
 
 

@@ -24,8 +24,8 @@ from envs_mjx.backend_c import STATE_SPEC, CPhysics, allow_frame_writes
 from envs_mjx.cleanup import CAN_HALF, JELLO_HALF
 from envs_mjx.panda import FINGER_OPEN, HOME_QPOS
 from impjax import scripted as S
+from impjax.render import FAST_COMPILE
 
-FAST_COMPILE = {"xla_backend_optimization_level": 0}
 REACH_STEPS = 10
 REACH_TARGET = np.array([0.0, 0.0, 1.0])  # ~10 cm from the reset EE (about (-0.10, 0, 1.00))
 # C vs MJX on the same controller: measured max deviation over 10 control steps, 3 envs:

@@ -12,14 +12,12 @@ import pytest
 import envs_mjx
 from impjax import render
 
-FAST_COMPILE = {"xla_backend_optimization_level": 0}
-
 
 @functools.cache
 def _reset_state(task: str):
   env = envs_mjx.make(task)
   key = jax.random.PRNGKey(3)
-  reset = jax.jit(env.reset).lower(key).compile(FAST_COMPILE)
+  reset = jax.jit(env.reset).lower(key).compile(render.FAST_COMPILE)
   return env, reset(key)
 
 

@@ -27,11 +27,11 @@ from envs_mjx import door as door_task
 from envs_mjx import wipe as wipe_task
 from envs_mjx.base import ASSET_DIR
 from impjax import scripted as S
+from impjax.render import FAST_COMPILE
 
 NUM_ENVS = 32
 TASKS = ("door", "wipe", "cleanup")
 RANDOM_CALLS = 50
-FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 class Harness:
