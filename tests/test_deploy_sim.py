@@ -15,9 +15,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # policy params/, eval.json: `impjax eval` in MJX on 100 episodes), so the closed-loop check runs
 # everywhere, CI included.
 SUITE_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-ln")
-# The suite records trained with the primitives in the table frame (the runtime offsets them by
-# RobotState.table_z); the -ln records above trained in the world frame.
-TABLE_FRAME_RECORDS = os.path.join(ROOT, "docs", "data", "learning-suite-tf")
+# A Lift record trained with the primitives in the table frame (the runtime offsets them by
+# RobotState.table_z; the -ln records above trained in the world frame) and MAPLE's grasp range,
+# not today's default: the runtime must take both from the export.
 MAPLE_GRASP_RANGE_RECORDS = os.path.join(ROOT, "docs", "data", "cpu-2026-12-18", "grasp-drops")
 
 
@@ -69,8 +69,9 @@ def test_the_scene_randomises_the_table_the_cube_rests_on(tmp_path):
   "records, run",
   [
     (SUITE_RECORDS, "door-imp-hrl-s0"),  # the world frame
-    (TABLE_FRAME_RECORDS, "lift-imp-hrl-s0"),  # Lift's grasp range for the pads
-    (MAPLE_GRASP_RANGE_RECORDS, "maple-range-lift-imp-hrl-s0"),  # table frame, MAPLE's range
+    # Table frame, MAPLE's grasp range. (A second table-frame Lift record, learning-suite-tf's,
+    # at today's default range, covered nothing this one does not, for 75 s of CI.)
+    (MAPLE_GRASP_RANGE_RECORDS, "maple-range-lift-imp-hrl-s0"),
   ],
 )
 def test_closed_loop_trained_policy_matches_mjx_eval(tmp_path, records, run):
