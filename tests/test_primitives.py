@@ -1,4 +1,5 @@
-"""Primitives on the Lift scene: reaching accuracy, a scripted lift, compliance vs force."""
+"""Primitives on the Lift scene: reaching accuracy, a scripted lift, the keypoint box (compliance
+against force: test_tasks, Wipe)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 import envs_mjx
-from impjax.primitives import GRASP, PUSH, REACH
+from impjax.primitives import GRASP, REACH
 
 N = 32
 
@@ -146,30 +147,9 @@ def test_a_reach_to_the_floor_of_lifts_keypoint_box_succeeds(lift):
   assert np.mean(success) >= 0.9, f"lift success {np.mean(success):.2f} at table + {floor:.2f}"
 
 
-def test_compliant_push_into_table_gives_lower_force():
-  # A fixed table height and no adaptation, so the commanded penetration and Kz are exact.
-  env = envs_mjx.make(
-    "lift",
-    table_height=(0.0, 0.0),
-    adaptive=False,
-    grasp_push_xyz_bounds=((-0.30, -0.30, 0.70), (0.15, 0.30, 0.85)),
-  )
-  cfg = env.config.primitives
-  reset = jax.jit(jax.vmap(env.reset))
-  step = jax.jit(jax.vmap(env.step))
-  n = 4
-  state0 = reset(jax.random.split(jax.random.PRNGKey(3), n))
-  # Pad bottoms sit 1.2 cm below the grip site: aim the site so they go 2 cm into the table.
-  src = np.tile(np.array([[-0.15, 0.15, 0.80 + 0.012 - 0.02]]), (n, 1))
-  pos_params = np.concatenate([_norm(src, cfg.grasp_push_xyz_bounds), np.zeros((n, 3))], axis=1)
-  forces = {}
-  for kz in (30.0, 300.0):
-    k = np.array([150.0, 150.0, kz, 150.0])
-    state = step(state0, _action(env, "push", pos_params, _k_norm(k, env)))
-    assert np.all(np.asarray(state.info["prim"].prim_id) == PUSH)
-    forces[kz] = np.asarray(state.metrics["max_contact_force"])
-  assert np.all(forces[300.0] > 0.0), "the stiff push never touched the table"
-  assert np.all(forces[30.0] < forces[300.0]), forces
+# Compliance -> lower force pushing into a table is test_tasks' Wipe check (K_z 10 against
+# 300 in the shared Wipe batch). A Lift twin here built an env of its own (fixed table, no
+# adaptation, a grasp range below the table) for 100 s of CI, and checked the same law.
 
 
 def test_lift_success_pays_clearly_more_per_call_than_any_shaped_state():
