@@ -122,6 +122,8 @@
 #                  the defaults and MAPLE, beside Cleanup IMP-HRL seed 0 in one command at the
 #                  defaults with `--sac target_entropy_factor_s=0.8` (three processes, as
 #                  wipe-scale-bg, so that the env steps per second compare).
+#                  LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, one command
+#                  each at the defaults with target_entropy_factor_s=0.8 (two processes).
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -359,6 +361,14 @@ case $PIECE in
     SEED=${SEED:-1} long_train wipe imp-hrl -massive &
     SEED=${SEED:-1} long_train wipe maple -massive &
     SEED=0 long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
+    detached_done ;;
+  cleanup-one-bg)  # LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, each in one
+    # command at the defaults with `--sac target_entropy_factor_s=0.8` (scale-s1-bg's Cleanup
+    # run, two processes on the card, LONG_LIMIT s each: session 36's 950 s reached 50 %)
+    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    for s in 0 1; do
+      SEED=$s long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
+    done
     detached_done ;;
   wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
     long_train wipe imp-hrl &
