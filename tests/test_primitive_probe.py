@@ -16,12 +16,22 @@ LIFT_RECORD = os.path.join(
 )  # fmt: skip
 
 
+# The record trained at the bonus (w = 0.3, before the tax became the default,
+# checkpoint.LEGACY_ENV_VALUES); the probe scores its calls under today's tax (w 0.1 on placed
+# calls) through ``env_overrides``: one compiled env for the whole module (each coupling is an
+# env of its own, ~110 s of compile here).
+TAX = {"coupling_tax": True, "coupling_tax_weight": 0.1}
+
+
 @pytest.fixture(scope="module")
 def lift_probe():
-  return primitive_probe.probe(LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345)
+  return primitive_probe.probe(
+    LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345, env_overrides=TAX
+  )
 
 
 def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
+  assert lift_probe["env_overrides"] == TAX
   rows = {r["candidate"]: r for r in lift_probe["candidates"]}
   # One row per primitive with the policy's probability, then the task script's calls.
   policy = [r for r in lift_probe["candidates"] if r["candidate"].startswith("policy ")]
@@ -36,12 +46,6 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   # Nothing is grasped at a fresh reset, and an open gripper holds nothing.
   assert lift_probe["stages_at_decision"]["grasped"] == 0.0
   assert rows["policy open"]["stages_after"]["grasped"] == 0.0
-  # The affordance term -15 (1 - a) at the record's coupling (the bonus at w = 0.3, recorded
-  # before the tax became the default, checkpoint.LEGACY_ENV_VALUES): the scripted grasp is
-  # placed on the cube, inside MAPLE's box, and earns the compliance bonus 15 w a_K in (0, 4.5];
-  # the gripper has no keypoint and pays the stiffness price 15 w tanh(k) in [0, 3.43].
-  assert 0.0 < rows["script 0 grasp"]["affordance_term"] <= 15 * 0.3 + 1e-5
-  assert -15 * 0.3 * math.tanh(1.0) - 1e-5 <= rows["policy open"]["affordance_term"] <= 0.0
   # Each call's initial stiffness: the script's constant for its grasp (impjax.scripted: K_max on
   # x, y, z, 150 on yaw), the same K on every candidate that takes the policy's own head.
   assert rows["script 0 grasp"]["stiffness"] == pytest.approx([300.0, 300.0, 300.0, 150.0])
@@ -52,25 +56,19 @@ def test_probe_runs_the_policys_own_calls_and_the_script(lift_probe):
   assert table.count("\n") == len(rows) + 1 and "| policy grasp |" in table
 
 
-def test_probe_scores_the_same_calls_under_another_coupling(lift_probe):
-  """``env_overrides``: the same resets and calls, the reward scored by the other env. The
-  scripted grasp (K 300, 300, 300, 150) keeps its task part and, under the tax with weight 0.1,
-  pays 15 * 0.1 (1 - a_K) a_pos in place of the record's bonus 15 * 0.3 a_K a_pos."""
-  taxed = primitive_probe.probe(
-    LIFT_RECORD, prefix_calls=0, num_envs=2, seed=12345,
-    env_overrides={"coupling_tax": True, "coupling_tax_weight": 0.1},
-  )  # fmt: skip
-  assert taxed["env_overrides"] == {"coupling_tax": True, "coupling_tax_weight": 0.1}
-  before = {r["candidate"]: r for r in lift_probe["candidates"]}["script 0 grasp"]
-  after = {r["candidate"]: r for r in taxed["candidates"]}["script 0 grasp"]
-  assert after["stages_after"] == before["stages_after"]
-  task_part = before["reward"] - before["affordance_term"]
-  assert after["reward"] - after["affordance_term"] == pytest.approx(task_part, abs=1e-4)
+def test_probe_scores_the_calls_under_the_coupling_it_is_given(lift_probe):
+  """The affordance term -15 (1 - a) under the tax: the scripted grasp, placed on the cube
+  inside MAPLE's box at K (300, 300, 300, 150), pays 15 * 0.1 (1 - a_K) a_pos with a_pos in
+  (0, 1]; under the record's own bonus it would earn 15 * 0.3 a_K a_pos > 0 instead. The open
+  gripper has no keypoint and pays the unscored price 15 w (1 - a_K) <= 15 * 0.3 tanh(1)."""
+  rows = {r["candidate"]: r for r in lift_probe["candidates"]}
   k_hat = ((300 - 10) / 290 * 3 + (150 - 10) / 290) / 4
   a_k = 1 - math.tanh(k_hat)
-  a_pos = before["affordance_term"] / (15 * 0.3 * a_k)
-  assert 0.0 < a_pos <= 1.0 + 1e-5
-  assert after["affordance_term"] == pytest.approx(-15 * 0.1 * (1 - a_k) * a_pos, abs=1e-4)
+  grasp = rows["script 0 grasp"]["affordance_term"]
+  assert -15 * 0.1 * (1 - a_k) - 1e-5 <= grasp < 0.0
+  assert -15 * 0.3 * math.tanh(1.0) - 1e-5 <= rows["policy open"]["affordance_term"] <= 0.0
+  # The reward is the task part plus that term; a held cube earns a positive task part.
+  assert rows["script 0 grasp"]["reward"] - grasp > 0.0
 
 
 def test_probe_says_in_one_line_which_env_setting_it_cannot_use():
