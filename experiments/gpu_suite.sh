@@ -124,6 +124,9 @@
 #                  wipe-scale-bg, so that the env steps per second compare).
 #                  LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, one command
 #                  each at the defaults with target_entropy_factor_s=0.8 (two processes).
+#                  LONG_PIECE=sgd-cost-bg: `cpu`-preset replicas (Door 8 seeds, Lift 6) at
+#                  today's settings, at 64 SGD steps per epoch and at batch 128: half the SGD
+#                  compute per env step, which the 2-core main command needs to fit 20 min.
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
@@ -380,6 +383,10 @@ case $PIECE in
     long_train wipe imp-hrl &
     long_train wipe imp-hrl -tax --env coupling_tax=true &
     variant_replicas default "" tax "--env coupling_tax=true" ;;
+  sgd-cost-bg)  # the detached job of LONG_PIECE=sgd-cost-bg long-start: the `cpu` preset with
+    # half its SGD compute per env step, two ways (the README's main command is SGD-bound on 2
+    # cores: docs/benchmarks.md "Session 37"), beside today's
+    variant_replicas default "" u64 "--sac updates_per_epoch=64" b128 "--sac batch_size=128" ;;
   lr-bg)  # the detached job of LONG_PIECE=lr-bg long-start
     variant_replicas default "" lr1e-4 \
       "--sac policy_learning_rate=1e-4 --sac q_learning_rate=1e-4 --sac alpha_learning_rate=1e-4" \
