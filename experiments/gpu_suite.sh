@@ -199,6 +199,9 @@ run2() {  # two reproduce runs side by side, each with ~45 % of the GPU memory
 # LayerNorm critics (the session-10 H100 runs). A piece may set its own.
 LT_BASE=(--num-envs 128 --preset fast --sac updates_per_epoch=512 --sac prefill_env_steps=16384
   --sac q_layer_norm=true --env-steps 3000000)
+# The 1,024-env pieces' size: the `massive` preset, a budget that only --time-limit ends, curve
+# evals every 262,144 env steps.
+LT_MASSIVE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
 long_train() {  # task method [suffix train-args...]: one long Wipe/Cleanup run (seed SEED,
   # default 0), then its eval
   local t=$1 m=$2 d=$W/$1-$2-s${SEED:-0}${3:-}
@@ -288,12 +291,12 @@ case $PIECE in
     long_train cleanup imp-hrl -phase1500k --sac entropy_schedule_env_steps=1500000 &
     detached_done ;;
   cleanup-long-bg)  # the detached job of LONG_PIECE=cleanup-long-bg long-start
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    LT_BASE=("${LT_MASSIVE[@]}")
     long_train cleanup maple -ent08 --sac target_entropy_factor_s=0.8 &
     long_train cleanup imp-hrl -ent08-tax --sac target_entropy_factor_s=0.8 --env coupling_tax=true &
     detached_done ;;
   cleanup-continue-bg | cleanup-control-bg)  # the detached jobs of those LONG_PIECEs
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144
+    LT_BASE=("${LT_MASSIVE[@]}"
       --sac target_entropy_factor_s=0.8 --sac entropy_schedule_env_steps=0)
     if [ "$PIECE" = cleanup-control-bg ]; then  # the tax's control: IMP-HRL, default coupling
       long_train cleanup imp-hrl -ent08-default-cont \
@@ -352,7 +355,7 @@ case $PIECE in
     long_train wipe imp-hrl -ubonus --env coupling_unscored_bonus=true &
     variant_replicas default "" ubonus "--env coupling_unscored_bonus=true" ;;
   wipe-scale-bg)  # LONG_PIECE=wipe-scale-bg: Wipe at 1,024 envs (never run at that size)
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    LT_BASE=("${LT_MASSIVE[@]}")
     long_train wipe imp-hrl -massive &  # the default: the tax at 0.1 since session 33
     long_train wipe imp-hrl -bonus-massive --env coupling_tax=false &
     long_train wipe maple -massive &
@@ -360,7 +363,7 @@ case $PIECE in
   scale-s1-bg)  # LONG_PIECE=scale-s1-bg: Wipe seed SEED (default 1) at 1,024 envs, both
     # methods, beside Cleanup IMP-HRL seed 0 trained in one command at the defaults (the tax at
     # 0.1) with the discrete entropy target 0.8 log K (session 29's exploration finding)
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    LT_BASE=("${LT_MASSIVE[@]}")
     SEED=${SEED:-1} long_train wipe imp-hrl -massive &
     SEED=${SEED:-1} long_train wipe maple -massive &
     SEED=0 long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
@@ -368,7 +371,7 @@ case $PIECE in
   cleanup-one-bg)  # LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, each in one
     # command at the defaults with `--sac target_entropy_factor_s=0.8` (scale-s1-bg's Cleanup
     # run, two processes on the card, LONG_LIMIT s each: session 36's 950 s reached 50 %)
-    LT_BASE=(--num-envs 1024 --preset massive --env-steps 30000000 --eval-every-steps 262144)
+    LT_BASE=("${LT_MASSIVE[@]}")
     for s in 0 1; do
       SEED=$s long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
     done
