@@ -125,7 +125,7 @@
 #                  LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, one command
 #                  each at the defaults with target_entropy_factor_s=0.8 (two processes;
 #                  session 38, H200, LONG_LIMIT 1100 and a 240 s `--resume` on the warm
-#                  machine: s1 87 %, s0 47 % on 100 episodes).
+#                  machine: s1 87 %, s0 47 % on 100 episodes). METHOD=maple runs MAPLE.
 #                  LONG_PIECE=sgd-cost-bg: `cpu`-preset replicas (Door 8 seeds, Lift 6) at
 #                  today's settings, at 64 SGD steps per epoch and at batch 128: half the SGD
 #                  compute per env step, which the 2-core main command needs to fit 20 min.
@@ -373,9 +373,11 @@ case $PIECE in
   cleanup-one-bg)  # LONG_PIECE=cleanup-one-bg: Cleanup IMP-HRL seeds 0 and 1, each in one
     # command at the defaults with `--sac target_entropy_factor_s=0.8` (scale-s1-bg's Cleanup
     # run, two processes on the card, LONG_LIMIT s each: session 36's 950 s reached 50 %)
+    # METHOD=maple: the same for MAPLE (session 32's MAPLE reached 93 % in two commands).
     LT_BASE=("${LT_MASSIVE[@]}")
     for s in 0 1; do
-      SEED=$s long_train cleanup imp-hrl -ent08-massive --sac target_entropy_factor_s=0.8 &
+      SEED=$s long_train cleanup "${METHOD:-imp-hrl}" -ent08-massive \
+        --sac target_entropy_factor_s=0.8 &
     done
     detached_done ;;
   wipe-w-bg)  # the detached job of LONG_PIECE=wipe-w-bg long-start
