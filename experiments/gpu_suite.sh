@@ -129,6 +129,8 @@
 #                  LONG_PIECE=sgd-cost-bg: `cpu`-preset replicas (Door 8 seeds, Lift 6) at
 #                  today's settings, at 64 SGD steps per epoch and at batch 128: half the SGD
 #                  compute per env step, which the 2-core main command needs to fit 20 min.
+#                  (Session 38 measured it on the CPU instead, five Door seeds on one machine:
+#                  ~1.4x the default's env steps; docs/results.md "Session 38".)
 #                  LONG_PIECE=wipe-w-bg: the coupling's size on Wipe: IMP-HRL at today's w 0.3
 #                  with the unscored term, at the earlier default (w 0.1, placed primitives
 #                  only), the coupling-free ablation case1 and MAPLE, seed 0 each (session 22:
