@@ -17,13 +17,13 @@ RECORD = os.path.join(ROOT, "docs", "data", "learning-suite-tf", "door-imp-hrl-s
 
 
 def test_eval_of_the_door_record_reproduces_its_eval_json(tmp_path):
-  """A main-command policy (learning-suite-tf's Door IMP-HRL s0: 96 % on these 100 starts, 83 ± 50
-  N). Same starts, same params: on the platform that wrote it the figures are equal; another CPU's
-  float order can flip a few episodes of a contact-rich rollout (a Wipe policy gave 6, 7 and 10 of
-  40 under three compilations, session 21), hence 8 points and 20 % of the force: to pass, a
-  changed env or policy path must still open the door in 88 of these 100 episodes, at 66-100 N.
-  Run as `impjax eval` in a subprocess at XLA's default level (the suite compiles at level 0): 100
-  episodes of Door are run-bound, 1.8x slower at level 0."""
+  """A main-command policy (learning-suite-tf's Door IMP-HRL s0: 96 % on these 100 starts,
+  83 ± 50 N). Same starts, same params: on the platform that wrote it the figures are equal;
+  another CPU's float order can flip a few episodes of a contact-rich rollout (a Wipe policy gave
+  6, 7 and 10 of 40 under three compilations, session 21), hence 8 points and 20 % of the force:
+  to pass, a changed env or policy path must still open the door in 88 of these 100 episodes, at
+  66-100 N. Run as `impjax eval` in a subprocess at XLA's default level (the suite compiles at
+  level 0): 100 episodes of Door are run-bound, 1.8x slower at level 0."""
   if not os.path.isdir(os.path.join(RECORD, "params")):
     pytest.skip(f"{RECORD} is not in this checkout")
   with open(os.path.join(RECORD, "eval.json")) as f:
