@@ -248,7 +248,8 @@ def test_eval_line_gives_success_confirmation_and_stages_of_a_curve_eval():
 
 def test_a_new_runs_default_budget_leaves_room_past_where_its_task_learnt():
   """Without --env-steps a run gets its task's budget: twice the env steps to 90 % of every
-  committed CPU-suite record of the task at least (Door 25-45k, Lift 66-178k), and for Wipe the
+  committed CPU-suite record of the task at least (learning-suite-tf, -tax and -one-cpu:
+  Door 25-55k, Lift 66-178k), and for Wipe the
   env steps at which the default IMP-HRL seed 0 stopped (a 200k budget ended every Wipe run
   before it learnt). A given --env-steps wins."""
   import glob
@@ -258,7 +259,11 @@ def test_a_new_runs_default_budget_leaves_room_past_where_its_task_learnt():
   from impjax import train_cli
 
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  records = glob.glob(os.path.join(root, "docs", "data", "learning-suite-tf", "*", "eval.json"))
+  records = [
+    path
+    for name in ("learning-suite-tf", "learning-suite-tax", "learning-suite-one-cpu")
+    for path in glob.glob(os.path.join(root, "docs", "data", name, "*", "eval.json"))
+  ]
   if not records:
     pytest.skip("the learning-suite records are not in this checkout")
   for path in records:
