@@ -126,7 +126,10 @@
 #                  each at the defaults with target_entropy_factor_s=0.8 (two processes;
 #                  session 38, H200, LONG_LIMIT 1100 and a 240 s `--resume` on the warm
 #                  machine: s1 87 %, s0 47 % on 100 episodes). METHOD=maple runs MAPLE
-#                  (session 39, the same with a 220 s resume: s0 91 %, s1 78 %).
+#                  (session 39, the same with a 220 s resume: s0 91 %, s1 78 %). METHOD=case1
+#                  (stiffness action and adaptive controller, no coupling) asks whether the
+#                  coupling is what delays IMP-HRL's grasp of the can (docs/results.md
+#                  "Session 39"; not run yet).
 #                  LONG_PIECE=sgd-cost-bg: `cpu`-preset replicas (Door 8 seeds, Lift 6) at
 #                  today's settings, at 64 SGD steps per epoch and at batch 128: half the SGD
 #                  compute per env step, which the 2-core main command needs to fit 20 min.
