@@ -6,14 +6,28 @@ python -m experiments.scripted --task door --num-envs 32
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
 import time
 
 import jax
 
 from impjax import _xla_flags  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
+from impjax.methods import get_method
 from impjax.scripted import *  # noqa: F403  (the old names, for scripts that import them here)
 from impjax.scripted import SCRIPTS, ScriptPolicy, _np, rollout_control, run_script
+
+
+def _stiffness(text: str) -> tuple[float, float, float, float]:
+  """`KX,KY,KZ,KPSI` in 1/s^2 (argparse type)."""
+  try:
+    values = tuple(float(v) for v in text.split(","))
+  except ValueError:
+    values = ()
+  if len(values) != 4 or not all(0 < v < math.inf for v in values):
+    raise argparse.ArgumentTypeError(f"expected four positive numbers KX,KY,KZ,KPSI, got {text!r}")
+  return values  # type: ignore[return-value]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,8 +43,18 @@ def main(argv: list[str] | None = None) -> int:
     help="step: jit(vmap(env.step)), one primitive call per batch step; "
     "control: jit(vmap(env.control_step)), each env starts its next call at once",
   )
-  parser.add_argument("--verbose", action="store_true")
+  parser.add_argument("--verbose", action="store_true", help="success and stages after each call")
+  parser.add_argument(
+    "--stiffness",
+    type=_stiffness,
+    default=None,
+    metavar="KX,KY,KZ,KPSI",
+    help="every call's initial stiffness (1/s^2) in place of the script's: how the scripted "
+    "solution fares with a softer or stiffer arm (methods with a stiffness action only)",
+  )
   args = parser.parse_args(argv)
+  if args.stiffness is not None and not get_method(args.method).stiffness_action:
+    parser.error(f"--stiffness needs a method with a stiffness action, not {args.method!r}")
 
   import envs_mjx
 
@@ -39,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
   t0 = time.time()
   states = reset(jax.random.split(jax.random.PRNGKey(args.seed), args.num_envs))
   script = SCRIPTS[args.task](env)
+  if args.stiffness is not None:
+    script = [dataclasses.replace(call, stiffness=args.stiffness) for call in script]
   if args.driver == "step":
     states = run_script(env, states, script, jax.jit(jax.vmap(env.step)), log=args.verbose)
   else:

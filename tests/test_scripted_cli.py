@@ -1,0 +1,36 @@
+"""`python -m experiments.scripted --stiffness`: the parser's checks, before any env is built."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from experiments import scripted
+
+positive = st.floats(min_value=1e-3, max_value=1e4, allow_nan=False)
+
+
+@given(st.tuples(positive, positive, positive, positive))
+def test_four_positive_numbers_parse_to_the_stiffness_tuple(k):
+  text = ",".join(repr(v) for v in k)
+  assert scripted._stiffness(text) == k
+
+
+@pytest.mark.parametrize(
+  "text",
+  ["150", "1,2,3", "1,2,3,4,5", "a,b,c,d", "150,150,0,150", "-1,2,3,4", "nan,1,1,1", "inf,1,1,1"],
+)
+def test_anything_but_four_positive_numbers_is_refused(text):
+  with pytest.raises(argparse.ArgumentTypeError, match="KX,KY,KZ,KPSI"):
+    scripted._stiffness(text)
+
+
+def test_a_stiffness_for_a_method_without_a_stiffness_action_is_refused_at_once(capsys):
+  # MAPLE's controller has a fixed stiffness: the option would be ignored silently.
+  with pytest.raises(SystemExit) as exit_info:
+    scripted.main(["--task", "lift", "--method", "maple", "--stiffness", "60,60,60,150"])
+  assert exit_info.value.code == 2
+  assert "stiffness action" in capsys.readouterr().err
