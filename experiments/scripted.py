@@ -12,6 +12,7 @@ import sys
 import time
 
 import jax
+import numpy as np
 
 from impjax import _xla_flags  # noqa: F401  (sets XLA_FLAGS before JAX starts a backend)
 from impjax.methods import get_method
@@ -28,6 +29,18 @@ def _stiffness(text: str) -> tuple[float, float, float, float]:
   if len(values) != 4 or not all(0 < v < math.inf for v in values):
     raise argparse.ArgumentTypeError(f"expected four positive numbers KX,KY,KZ,KPSI, got {text!r}")
   return values  # type: ignore[return-value]
+
+
+def _aimed_off(call, offset: np.ndarray):
+  """``call`` with its target's x, y moved by ``offset`` (B, 2)."""
+  params_fn = call.params
+
+  def shifted(env, states):
+    params = np.array(params_fn(env, states), copy=True)
+    params[:, :2] += offset
+    return params
+
+  return dataclasses.replace(call, params=shifted)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,7 +65,17 @@ def main(argv: list[str] | None = None) -> int:
     help="every call's initial stiffness (1/s^2) in place of the script's: how the scripted "
     "solution fares with a softer or stiffer arm (methods with a stiffness action only)",
   )
+  parser.add_argument(
+    "--grasp-aim-error",
+    type=float,
+    default=0.0,
+    metavar="METERS",
+    help="aim every grasp call this far off its target, in a random horizontal direction per "
+    "env (seeded by --seed): how the scripted solution fares with a learner's imprecise grasp",
+  )
   args = parser.parse_args(argv)
+  if not 0.0 <= args.grasp_aim_error < 0.2:
+    parser.error(f"--grasp-aim-error must be in [0, 0.2) m, got {args.grasp_aim_error}")
   if args.stiffness is not None and not get_method(args.method).stiffness_action:
     parser.error(f"--stiffness needs a method with a stiffness action, not {args.method!r}")
 
@@ -65,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
   script = SCRIPTS[args.task](env)
   if args.stiffness is not None:
     script = [dataclasses.replace(call, stiffness=args.stiffness) for call in script]
+  if args.grasp_aim_error > 0.0:
+    angle = np.random.default_rng(args.seed).uniform(0.0, 2.0 * np.pi, args.num_envs)
+    offset = args.grasp_aim_error * np.stack([np.cos(angle), np.sin(angle)], -1)
+    script = [_aimed_off(call, offset) if call.primitive == "grasp" else call for call in script]
   if args.driver == "step":
     states = run_script(env, states, script, jax.jit(jax.vmap(env.step)), log=args.verbose)
   else:

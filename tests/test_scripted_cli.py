@@ -34,3 +34,23 @@ def test_a_stiffness_for_a_method_without_a_stiffness_action_is_refused_at_once(
     scripted.main(["--task", "lift", "--method", "maple", "--stiffness", "60,60,60,150"])
   assert exit_info.value.code == 2
   assert "stiffness action" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("error", ["-0.01", "0.2", "nan"])
+def test_a_grasp_aim_error_outside_0_to_20_cm_is_refused_at_once(error, capsys):
+  with pytest.raises(SystemExit) as exit_info:
+    scripted.main(["--task", "lift", "--grasp-aim-error", error])
+  assert exit_info.value.code == 2
+  assert "--grasp-aim-error must be in [0, 0.2) m" in capsys.readouterr().err
+
+
+def test_an_aimed_off_grasp_moves_only_the_targets_x_and_y():
+  import numpy as np
+
+  from impjax.scripted import Call
+
+  call = Call("grasp", lambda env, states: np.array([[0.1, 0.2, 0.8, 0.5], [0.0, 0.0, 0.9, 0.0]]))
+  offset = np.array([[0.01, 0.0], [0.0, -0.02]])
+  shifted = scripted._aimed_off(call, offset).params(None, None)
+  np.testing.assert_allclose(shifted, [[0.11, 0.2, 0.8, 0.5], [0.0, -0.02, 0.9, 0.0]])
+  np.testing.assert_allclose(call.params(None, None)[0], [0.1, 0.2, 0.8, 0.5])  # not mutated
