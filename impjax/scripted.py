@@ -264,7 +264,7 @@ def run_script(env, states, script: list[Call], step_fn=None, log: bool = False)
     if log:
       succ = float(np.mean(_np(states.metrics["success"])))
       steps = float(np.mean(_np(states.info["steps"])))
-      stages = jax.vmap(env.task_stages)(states) if hasattr(env, "task_stages") else {}
+      stages = jax.vmap(env.task_stages)(states)
       reached = ", ".join(f"{k} {np.mean(_np(v)):.2f}" for k, v in stages.items())
       print(f"  call {i} {call.primitive:9s} success {succ:.2f} mean steps {steps:.0f} {reached}")
   return states

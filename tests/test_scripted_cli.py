@@ -1,4 +1,5 @@
-"""`python -m experiments.scripted --stiffness`: the parser's checks, before any env is built."""
+"""`python -m experiments.scripted --stiffness / --grasp-aim-error`: the checks on their values,
+and the aimed-off grasp's targets."""
 
 from __future__ import annotations
 
