@@ -82,6 +82,13 @@ def main(argv: list[str] | None = None) -> int:
   import envs_mjx
 
   env = envs_mjx.make(args.task, method=args.method)
+  ctrl = env.config.controller
+  if args.stiffness is not None and not all(ctrl.k_min <= k <= ctrl.k_max for k in args.stiffness):
+    # The action encodes stiffness in the controller's range and clips beyond it (scripted.encode).
+    parser.error(
+      f"--stiffness values must be within the controller's [{ctrl.k_min:g}, {ctrl.k_max:g}] "
+      f"1/s^2, got {','.join(f'{k:g}' for k in args.stiffness)}"
+    )
   reset = jax.jit(jax.vmap(env.reset))
   t0 = time.time()
   states = reset(jax.random.split(jax.random.PRNGKey(args.seed), args.num_envs))

@@ -55,3 +55,11 @@ def test_an_aimed_off_grasp_moves_only_the_targets_x_and_y():
   shifted = scripted._aimed_off(call, offset).params(None, None)
   np.testing.assert_allclose(shifted, [[0.11, 0.2, 0.8, 0.5], [0.0, -0.02, 0.9, 0.0]])
   np.testing.assert_allclose(call.params(None, None)[0], [0.1, 0.2, 0.8, 0.5])  # not mutated
+
+
+def test_a_stiffness_outside_the_controllers_range_is_refused_not_clipped(capsys):
+  # encode() clips to [k_min, k_max] (10, 300): 1000 would silently run at 300.
+  with pytest.raises(SystemExit) as exit_info:
+    scripted.main(["--task", "lift", "--stiffness", "1000,150,150,150"])
+  assert exit_info.value.code == 2
+  assert "within the controller's [10, 300] 1/s^2, got 1000,150,150,150" in capsys.readouterr().err
